@@ -5,10 +5,11 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use kincal::identify::de::De;
-use kincal::identify::metaheuristic::{run_in_unit_cube, Bounds, MeanBlockNorm, RegisteredPoints};
 use kincal::kinematics::Frame;
 use kincal::measure::Points;
+use kincal::measure::RegisteredPoints;
 use kincal::robot::Robot;
+use kincal::solve::metaheuristic::{run_in_unit_cube, Bounds, MeanBlockNorm};
 use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

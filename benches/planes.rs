@@ -5,7 +5,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use kincal::identify::normal_equations;
 use kincal::identify::solver::SolverKind;
-use kincal::measure::planes::fit::{identify_planes, PlanesConfig};
+use kincal::identify::touches::{identify_planes, PlanesConfig};
 use kincal::measure::planes::{synth::touch_planes, PlaneModel, PlaneProblem, Planes, Touches};
 use kincal::params;
 use kincal::robot::Robot;

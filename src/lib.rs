@@ -32,6 +32,7 @@ pub mod plan;
 pub mod report;
 pub mod robot;
 pub mod simulate;
+pub mod solve;
 pub mod sync;
 pub mod units;
 

@@ -4,16 +4,16 @@
 use super::logargs::LogArgs;
 use crate::error::{Error, Result};
 use crate::identify::lm::Damping;
-use crate::identify::planes_linear::PlanesLinearOptions;
 use crate::identify::report::Status;
 use crate::identify::robust::{Loss, RobustOptions};
 use crate::identify::run::{self, BaseMode, Config, Measurements};
 use crate::identify::solver::SolverKind;
+use crate::identify::touches::{identify_planes, PlanesConfig};
 use crate::io::{Input, Output, OutputTarget};
 use crate::measure::logs::{
     points_from_table, poses_from_table, read_log_table_with, LogKind, LogMeta,
 };
-use crate::measure::planes::fit::{identify_planes, PlanesConfig};
+use crate::measure::planes::linear::PlanesLinearOptions;
 use crate::measure::planes::{read_touches_with, Planes};
 use crate::measure::plausibility;
 use crate::params;

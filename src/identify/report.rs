@@ -51,7 +51,7 @@ pub struct Report {
     pub warnings: Vec<String>,
     /// Touch logs: each plane, what was known and identified, and its deviations before and after.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub planes: Option<Vec<crate::measure::planes::fit::PlaneReport>>,
+    pub planes: Option<Vec<crate::identify::touches::PlaneReport>>,
     /// The derivative-free search (de, pso, abc, gsa): settings, bounds, cost of eq. 11 and its
     /// convergence history.
     #[serde(skip_serializing_if = "Option::is_none")]

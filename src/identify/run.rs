@@ -45,7 +45,7 @@ pub enum MeasureKind {
     Points,
     /// Tool poses `x, y, z, rx, ry, rz`.
     Poses,
-    /// Probe touches on constraint planes ([`crate::measure::planes::fit`]).
+    /// Probe touches on constraint planes ([`crate::identify::touches`]).
     Planes,
 }
 
@@ -225,16 +225,7 @@ impl Outcome {
     }
 }
 
-/// Translations of the joints and tool (mm): the scale of the robot, without its base placement.
-pub fn robot_reach(robot: &Robot) -> f64 {
-    let (chain, params) = robot.compile();
-    params
-        .iter()
-        .filter(|p| p.group != ParamGroup::Base && p.quantity == Quantity::Length)
-        .map(|p| chain.elements[p.element].value.abs())
-        .sum::<f64>()
-        .max(1.0)
-}
+pub use crate::measure::robot_reach;
 
 /// Run `f` over contiguous chunks of `0..n` (on all cores for large `n`) and collect in order.
 /// The chunks are fixed ([`super::map_chunks`]), not split by the number of cores, so sums over
@@ -546,7 +537,7 @@ pub(crate) fn fit(
     let x0 = vec![0.0; identified.len()];
     let mut robust_fit = None;
     let (solution, search) = if cfg.solver.is_metaheuristic() {
-        let (s, r) = super::metaheuristic::identify_search(
+        let (s, r) = super::search::identify_search(
             cfg.solver,
             &chain0,
             &identified,
@@ -1116,7 +1107,7 @@ pub fn identify(
     calibrated.calibration = Some(info);
     if cfg.robust.drop_outliers && !outlier_list.is_empty() {
         // Refit without them, on the same split.
-        let (keep, sets) = robust::without_outliers(&train_idx, &test_idx, &outlier_list);
+        let (keep, sets) = without_outliers(&train_idx, &test_idx, &outlier_list);
         let mut meta2 = meta.subset(&keep);
         meta2.sets = Some(sets);
         let cfg2 = Config {
@@ -1145,6 +1136,24 @@ pub fn identify(
         report,
         summary,
     })
+}
+
+/// The row indices of a refit without `outliers` (block indices into `train`): the training rows
+/// that remain and the held-out ones, with the `set` labels that keep that split.
+pub fn without_outliers(
+    train: &[usize],
+    test: &[usize],
+    outliers: &[robust::Outlier],
+) -> (Vec<usize>, Vec<Split>) {
+    let out: std::collections::HashSet<usize> = outliers.iter().map(|o| train[o.block]).collect();
+    let mut keep: Vec<(usize, Split)> = train
+        .iter()
+        .filter(|i| !out.contains(i))
+        .map(|&i| (i, Split::Train))
+        .chain(test.iter().map(|&i| (i, Split::Test)))
+        .collect();
+    keep.sort_unstable_by_key(|k| k.0);
+    keep.into_iter().unzip()
 }
 
 /// The warning of a fit that ended worse than its start model.

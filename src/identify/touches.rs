@@ -2,34 +2,32 @@
 //! robot and the report of SPEC.md, with each plane's deviation before and after.
 //!
 //! 1. Split the touches into training and held-out sets (the `set` column, else `--train` with
-//!    `--seed`), and check the training touches ([`super::check_touches`]).
+//!    `--seed`), and check the training touches ([`crate::measure::planes::check_touches`]).
 //! 2. Build the plane side of the model ([`PlaneModel`]) and find what the touches cannot see
 //!    ([`observe::analyse`]): the global scale is held by a gauge row, the other gauges by holding
 //!    their robot parameter at nominal.
 //! 3. Solve: `lm` (default) on the joint model [`PlaneProblem`], or `linear`, Zhong and Lewis's
-//!    iterated linear models ([`crate::identify::planes_linear`]), after which the unknown plane
+//!    iterated linear models ([`crate::measure::planes::linear`]), after which the unknown plane
 //!    parameters are fitted to the calibrated robot's touches.
 //! 4. Report every plane's deviation (mean, standard deviation, largest absolute, RMS) before (the
 //!    nominal robot against the start planes: given values, else the best fit to the nominal
 //!    touches) and after (the calibrated robot against the identified planes), on the training
 //!    and the held-out touches.
 
-use super::observe::{self, GaugeKind};
-use super::problem::{NormalSpec, OffsetSpec, PlaneModel, PlaneProblem};
-use super::{check_touches, Planes, Touches};
+use super::report::{Convergence, Correlation, Fit, ParameterEstimate, Report, Status, TestFit};
+use super::run::{self, BaseMode, MeasureKind, Outcome};
 use crate::error::{Error, Result};
-use crate::identify::lm::{self, inverse_normal, LmOptions};
-use crate::identify::planes_linear::{self, PlanesLinearOptions};
-use crate::identify::report::{
-    Convergence, Correlation, Fit, ParameterEstimate, Report, Status, TestFit,
-};
-use crate::identify::robust::{self, Loss, OutlierReport, RobustOptions};
-use crate::identify::run::{self, BaseMode, MeasureKind, Outcome};
-use crate::identify::solver::{SolverKind, Stop};
-use crate::identify::{identifiability, normal_equations};
 use crate::kinematics::Chain;
+use crate::measure::planes::linear::{self as planes_linear, PlanesLinearOptions};
+use crate::measure::planes::observe::{self, GaugeKind};
+use crate::measure::planes::problem::{NormalSpec, OffsetSpec, PlaneModel, PlaneProblem};
+use crate::measure::planes::{check_touches, Planes, Touches};
 use crate::params::ParamSet;
 use crate::robot::Robot;
+use crate::solve::lm::{self, inverse_normal, LmOptions};
+use crate::solve::robust::{self, Loss, OutlierReport, RobustOptions};
+use crate::solve::solver::{SolverKind, Stop};
+use crate::solve::{identifiability, normal_equations};
 use serde::Serialize;
 
 /// Settings of [`identify_planes`].
@@ -516,7 +514,7 @@ pub fn identify_planes(
     calibrated.calibration = Some(info);
     if cfg.robust.drop_outliers && !outlier_list.is_empty() {
         // Refit without them, on the same split.
-        let (keep, sets) = robust::without_outliers(&train_idx, &test_idx, &outlier_list);
+        let (keep, sets) = run::without_outliers(&train_idx, &test_idx, &outlier_list);
         let mut fewer = touches.subset(&keep);
         fewer.meta.sets = Some(sets);
         let cfg2 = PlanesConfig {
@@ -614,10 +612,10 @@ fn plane_summary(r: &Report, robot: &Robot) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::super::tests::{
+    use super::*;
+    use crate::measure::planes::tests::{
         assert_scaled, paper_touches, puma, table4_robot, GENERAL, KNOWN, ORIENTED, TABLE4,
     };
-    use super::*;
     use crate::params;
     use crate::units::Units;
 

@@ -234,9 +234,9 @@ pub fn check_units(
     if n < 4 {
         return Ok(());
     }
-    let idx = crate::identify::sample_blocks(n, SAMPLE_ROWS);
+    let idx = crate::solve::sample_blocks(n, SAMPLE_ROWS);
     let chain = robot.chain();
-    let reach = crate::identify::run::robot_reach(robot);
+    let reach = super::robot_reach(robot);
     let u = robot.units;
     let joints: Vec<Vec<f64>> = idx.iter().map(|&i| sample.joints[i].to_vec()).collect();
     let points: Vec<Vector3<f64>> = idx.iter().map(|&i| sample.points[i]).collect();
@@ -437,7 +437,7 @@ pub fn implausible_result(
     reach: f64,
     units: Units,
 ) -> Option<String> {
-    let idx = crate::identify::sample_blocks(joints.len(), SAMPLE_ROWS);
+    let idx = crate::solve::sample_blocks(joints.len(), SAMPLE_ROWS);
     let tool_spread = |c: &Chain| {
         let p: Vec<Vector3<f64>> = idx.iter().map(|&i| c.fk(joints[i]).p).collect();
         spread(&p)

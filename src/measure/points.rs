@@ -1,7 +1,7 @@
 //! Measured tool points (laser tracker, measurement arm, controller TCP): three residuals each.
 
-use crate::identify::Problem;
 use crate::kinematics::{Chain, Twist};
+use crate::solve::Problem;
 use nalgebra::Vector3;
 use std::ops::Range;
 
@@ -78,7 +78,7 @@ impl Problem for PointProblem<'_> {
         x: &[f64],
         range: Range<usize>,
         want_jac: bool,
-        sink: &mut crate::identify::BlockSink,
+        sink: &mut crate::solve::BlockSink,
     ) {
         let chain = self.chain.perturbed(&self.params, x);
         let n = self.params.len();

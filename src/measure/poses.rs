@@ -3,8 +3,8 @@
 //! The orientation residual is the rotation vector of `R_model R_measured^T` (world frame), scaled
 //! by `weight` (mm per rad) so that position and orientation rows are commensurate.
 
-use crate::identify::Problem;
 use crate::kinematics::{rotation_vector, Chain, Twist};
+use crate::solve::Problem;
 use nalgebra::{Matrix3, Vector3};
 use std::ops::Range;
 
@@ -84,7 +84,7 @@ impl Problem for PoseProblem<'_> {
         x: &[f64],
         range: Range<usize>,
         want_jac: bool,
-        sink: &mut crate::identify::BlockSink,
+        sink: &mut crate::solve::BlockSink,
     ) {
         let chain = self.chain.perturbed(&self.params, x);
         let n = self.params.len();

@@ -1,26 +1,24 @@
-//! Identification: one problem definition that every measurement kind provides and every solver
-//! reads.
+//! The least-squares problem definition and the solvers that read it, below every measurement
+//! kind and every command.
 //!
 //! A [`Problem`] is a list of residual blocks (one per measurement) and their Jacobian with respect
-//! to the free parameters. Points, poses and probe touches differ only in the residual; the solvers
-//! differ only in how they search. [`normal_equations`] accumulates `J^T J` and `J^T r` block by
-//! block on all cores, so memory is bounded by the parameter count, not by the number of points.
+//! to the free parameters. Points, poses and probe touches (in `measure`) differ only in the
+//! residual; the solvers here differ only in how they search. [`normal_equations`] accumulates
+//! `J^T J` and `J^T r` block by block on all cores, so memory is bounded by the parameter count,
+//! not by the number of points.
+//!
+//! This module imports nothing above `kinematics`, `robot`, `params` and `units`: `measure`
+//! implements [`Problem`] for its measurement kinds and `identify` runs the pipeline.
 
 pub mod abc;
-pub mod campaigns;
-pub mod cv;
 pub mod de;
 pub mod gsa;
 pub mod identifiability;
-pub mod ladder;
 pub mod linear;
 pub mod lm;
 pub mod metaheuristic;
-pub mod planes_linear;
 pub mod pso;
-pub mod report;
 pub mod robust;
-pub mod run;
 pub mod solver;
 
 use nalgebra::{DMatrix, DVector};

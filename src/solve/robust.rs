@@ -346,25 +346,6 @@ pub fn dropped_warning(dropped: &[OutlierRow], source: &str) -> String {
     )
 }
 
-/// The row indices of a refit without `outliers` (block indices into `train`): the training rows
-/// that remain and the held-out ones, with the `set` labels that keep that split.
-pub fn without_outliers(
-    train: &[usize],
-    test: &[usize],
-    outliers: &[Outlier],
-) -> (Vec<usize>, Vec<crate::measure::logs::Split>) {
-    use crate::measure::logs::Split;
-    let out: std::collections::HashSet<usize> = outliers.iter().map(|o| train[o.block]).collect();
-    let mut keep: Vec<(usize, Split)> = train
-        .iter()
-        .filter(|i| !out.contains(i))
-        .map(|&i| (i, Split::Train))
-        .chain(test.iter().map(|&i| (i, Split::Test)))
-        .collect();
-    keep.sort_unstable_by_key(|k| k.0);
-    keep.into_iter().unzip()
-}
-
 /// The outliers of a fit at `x` whose block norms are `norms`. Least squares can hide an outlier
 /// by bending toward it, so when a least-squares answer shows any, they are taken from a Cauchy
 /// refit from it instead (clean logs pay nothing).
@@ -481,7 +462,7 @@ pub fn solve_with(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::identify::lm::LmOptions;
+    use crate::solve::lm::LmOptions;
 
     /// A line `y = a + b t` with per-point blocks.
     struct Line {

@@ -19,7 +19,7 @@
 //! present, are the controller's reported TCP and only informational; `id`, `set` and `region`
 //! are kept as for any log.
 
-pub mod fit;
+pub mod linear;
 pub mod observe;
 pub mod problem;
 pub mod synth;

@@ -20,15 +20,15 @@
 //!   (rotations about the base z axis, `theta1`).
 //!
 //! The last two are exact null directions of the Jacobian at any point; they are found by the
-//! rank-revealing QR of [`crate::identify::identifiability::analyse`] with the plane parameters
+//! rank-revealing QR of [`crate::solve::identifiability::analyse`] with the plane parameters
 //! first in priority, so the robot parameter is held and the plane parameter absorbs the motion.
 
 use super::problem::{OffsetSpec, PlaneModel, PlaneProblem};
 use super::{Planes, Touches};
-use crate::identify::identifiability::{self, Analysis, Unidentifiable};
-use crate::identify::{sample_blocks, stacked};
 use crate::kinematics::{Chain, Twist};
 use crate::params::ParamSet;
+use crate::solve::identifiability::{self, Analysis, Unidentifiable};
+use crate::solve::{sample_blocks, stacked};
 use crate::units::Quantity;
 use nalgebra::{DMatrix, DVector, Vector3};
 use serde::Serialize;

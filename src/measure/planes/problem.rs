@@ -14,8 +14,8 @@
 //!   `offset = offset_first + s d`, with the side `s = +-1` taken from the nominal touches.
 
 use super::{spread, Planes, Touches};
-use crate::identify::{BlockSink, Problem};
 use crate::kinematics::{Chain, Twist};
+use crate::solve::{BlockSink, Problem};
 use nalgebra::Vector3;
 use std::ops::Range;
 
@@ -382,7 +382,7 @@ mod tests {
     /// Central differences of the residuals of every block against the analytic Jacobian.
     fn check_jacobian(p: &PlaneProblem, x: &[f64]) {
         let n = p.dim();
-        let (jac, _) = crate::identify::stacked(p, x, None);
+        let (jac, _) = crate::solve::stacked(p, x, None);
         for c in 0..n {
             let h = 1e-6;
             let mut xp = x.to_vec();
@@ -390,8 +390,8 @@ mod tests {
             xp[c] += h;
             xm[c] -= h;
             let (rp, rm) = (
-                crate::identify::stacked(p, &xp, None).1,
-                crate::identify::stacked(p, &xm, None).1,
+                crate::solve::stacked(p, &xp, None).1,
+                crate::solve::stacked(p, &xm, None).1,
             );
             for i in 0..p.blocks() {
                 let fd = (rp[i] - rm[i]) / (2.0 * h);
