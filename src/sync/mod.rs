@@ -424,16 +424,39 @@ struct Cursor<'a> {
     i: usize,
 }
 
+/// The segment `i` of increasing times `t` (at least two) that a forward walk from sample 0
+/// stops at for query `x` (the last `i <= len - 2` with `t[i] <= x`, or 0), found from `prev`, a
+/// segment at or before it (that of an earlier, smaller query): the walk starts at where a
+/// uniform stream would have `x`, not below `prev`, steps back while past `x` and forward as the
+/// plain walk does. A uniform stream takes a step or two per query instead of a walk over every
+/// sample in between (the offset search makes about 20 million queries).
+fn locate(t: &[f64], x: f64, prev: usize) -> usize {
+    let n = t.len();
+    let last = n.saturating_sub(2);
+    let step = (t[n - 1] - t[0]) / (n - 1) as f64;
+    let guess = ((x - t[0]) / step).floor();
+    let mut i = if guess.is_finite() && guess > 0.0 {
+        (guess as usize).min(last)
+    } else {
+        0
+    };
+    i = i.max(prev.min(last));
+    while i > prev && t[i] > x {
+        i -= 1;
+    }
+    while i + 2 < n && t[i + 1] <= x {
+        i += 1;
+    }
+    i
+}
+
 impl<'a> Cursor<'a> {
     fn new(t: &'a [f64], p: &'a [Vector3<f64>]) -> Self {
         Cursor { t, p, i: 0 }
     }
     /// Value at `x`, which must be within `[t[0], t[last]]` and not below the previous query.
     fn at(&mut self, x: f64) -> Vector3<f64> {
-        let n = self.t.len();
-        while self.i + 2 < n && self.t[self.i + 1] <= x {
-            self.i += 1;
-        }
+        self.i = locate(self.t, x, self.i);
         let (t0, t1) = (self.t[self.i], self.t[self.i + 1]);
         let u = ((x - t0) / (t1 - t0)).clamp(0.0, 1.0);
         self.p[self.i] * (1.0 - u) + self.p[self.i + 1] * u
@@ -522,6 +545,28 @@ pub fn estimate_offset(
     )
 }
 
+/// `f(i)` for `i in 0..n` in order, on all cores in contiguous chunks; every value is computed
+/// on its own, so the result does not depend on the number of cores.
+fn par_grid<T: Send>(n: i64, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    let n = n.max(0) as usize;
+    let threads = crate::identify::threads();
+    if threads <= 1 || n < 16 {
+        return (0..n).map(f).collect();
+    }
+    let f = &f;
+    std::thread::scope(|s| {
+        let handles: Vec<_> = crate::identify::chunks(n, threads)
+            .into_iter()
+            .map(|r| s.spawn(move || r.map(f).collect::<Vec<T>>()))
+            .collect();
+        let mut out = Vec::with_capacity(n);
+        for h in handles {
+            out.extend(h.join().expect("offset search thread"));
+        }
+        out
+    })
+}
+
 /// The clock offset in `[-search, search]`: a 20 ms grid of `basin(offset) -> (cost, samples
 /// compared)`, over the offsets that compare at least half of the usable tracker samples `ts` (or
 /// of the joint stream's span), finds the basin; a 0.5 ms grid of `cost` within 0.1 s of it and
@@ -529,8 +574,8 @@ pub fn estimate_offset(
 /// the runner-up.
 #[allow(clippy::too_many_arguments)]
 fn minimise_offset(
-    basin: &dyn Fn(f64) -> (f64, usize),
-    cost: &dyn Fn(f64) -> (f64, usize),
+    basin: &(dyn Fn(f64) -> (f64, usize) + Sync),
+    cost: &(dyn Fn(f64) -> (f64, usize) + Sync),
     jt: &[f64],
     tt: &[f64],
     ts: &[(usize, f64)],
@@ -551,14 +596,15 @@ fn minimise_offset(
         .abs()
         .max((tt[0] - jt[jt.len() - 1]).abs());
     let steps = (search.min(reach + coarse) / coarse).ceil() as i64;
-    let mut grid: Vec<(f64, f64)> = Vec::new();
-    for i in -steps..=steps {
-        let o = i as f64 * coarse;
+    let grid: Vec<(f64, f64)> = par_grid(2 * steps + 1, |i| {
+        let o = (i as i64 - steps) as f64 * coarse;
         let (c, n) = basin(o);
-        if n >= need {
-            grid.push((o, c));
-        }
-    }
+        (o, c, n)
+    })
+    .into_iter()
+    .filter(|g| g.2 >= need)
+    .map(|(o, c, _)| (o, c))
+    .collect();
     if grid.is_empty() {
         return Err(Error::BadData(format!(
             "the streams do not overlap in time: joints {} span t = {} ({} samples), tracker {} spans t = {} ({} samples); no clock offset within +-{search} s makes at least {need} tracker samples fall inside the joint stream (give --offset, or a larger --search)",
@@ -578,12 +624,10 @@ fn minimise_offset(
     // Fine grid around the coarse minimum, then a parabola through the best three.
     let fine = 0.0005;
     let k = (0.1 / fine) as i64;
-    let fine_grid: Vec<(f64, f64)> = (-k..=k)
-        .map(|i| {
-            let o = best + i as f64 * fine;
-            (o, cost(o).0)
-        })
-        .collect();
+    let fine_grid: Vec<(f64, f64)> = par_grid(2 * k + 1, |i| {
+        let o = best + (i as i64 - k) as f64 * fine;
+        (o, cost(o).0)
+    });
     let (bi, _) = fine_grid
         .iter()
         .enumerate()
@@ -657,9 +701,7 @@ fn joints_at(joints: &JointStream, x: f64, seg: &mut usize, out: &mut [f64]) {
     if *seg + 1 >= t.len() || t[*seg] > x {
         *seg = 0;
     }
-    while *seg + 2 < t.len() && t[*seg + 1] <= x {
-        *seg += 1;
-    }
+    *seg = locate(t, x, *seg);
     let (a, b) = (*seg, *seg + 1);
     let w = ((x - t[a]) / (t[b] - t[a])).clamp(0.0, 1.0);
     for (o, (qa, qb)) in out
