@@ -7,13 +7,12 @@ use crate::identify::lm::Damping;
 use crate::identify::report::Status;
 use crate::identify::robust::{Loss, RobustOptions};
 use crate::identify::run::{self, BaseMode, Config, Measurements};
-use crate::identify::solver::SolverKind;
+use crate::identify::solver::{Observer, SharedObserver, SolverKind};
 use crate::identify::touches::{identify_planes, PlanesConfig};
 use crate::io::{Input, Output, OutputTarget};
 use crate::measure::logs::{
     points_from_table, poses_from_table, read_log_table_with, LogKind, LogMeta,
 };
-use crate::measure::planes::linear::PlanesLinearOptions;
 use crate::measure::planes::{read_touches_with, Planes};
 use crate::measure::plausibility;
 use crate::params;
@@ -407,6 +406,9 @@ fn search_config(a: &IdentifyArgs, robot: &Robot, cfg: &mut Config) -> Result<()
         }
         return Ok(());
     }
+    if !crate::io::diag::quiet() && std::io::stderr().is_terminal() {
+        cfg.options.observer = SharedObserver(std::sync::Arc::new(SearchBar::default()));
+    }
     let m = &mut cfg.options.meta;
     m.seed = a.seed;
     m.polish = a.polish;
@@ -585,17 +587,7 @@ pub fn run(a: IdentifyArgs) -> Result<()> {
         }
         let planes = Planes::from_file(pf, robot.units)?;
         let touches = read_touches_with(&input, &robot, &planes, &format)?;
-        let pcfg = PlanesConfig {
-            solver: cfg.solver,
-            lm: cfg.options.lm,
-            linear: PlanesLinearOptions {
-                ridge: cfg.options.linear.ridge.unwrap_or(0.0),
-                ..PlanesLinearOptions::default()
-            },
-            train: cfg.train,
-            seed: cfg.seed,
-            robust: cfg.robust,
-        };
+        let pcfg = PlanesConfig::from_config(&cfg);
         let outcome = identify_planes(&robot, &set, &planes, &touches, &pcfg)?;
         return write_outcome(&a, outcome);
     }
@@ -715,6 +707,38 @@ fn read_measurements(
     );
     plausibility::check_units(robot, &sample, format, &table.source, fixed_base)?;
     Ok((data, meta))
+}
+
+/// The progress bar of a derivative-free search (de, pso, abc, gsa): iterations and the best
+/// cost, on standard error; made only when it is a terminal and `--quiet` is not given.
+#[derive(Default)]
+struct SearchBar(std::sync::Mutex<Option<indicatif::ProgressBar>>);
+
+impl Observer for SearchBar {
+    fn iteration(&self, name: &str, iteration: usize, total: usize, best: f64) {
+        let Ok(mut bar) = self.0.lock() else { return };
+        let bar = bar.get_or_insert_with(|| {
+            let b = indicatif::ProgressBar::new(total as u64);
+            b.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{prefix} [{bar:30}] {pos}/{len} iterations, best cost {msg} ({elapsed})",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+                .progress_chars("=> "),
+            );
+            b.set_prefix(name.to_string());
+            b
+        });
+        bar.set_position(iteration as u64);
+        bar.set_message(format!("{best:.6}"));
+    }
+    fn finish(&self, _: &str) {
+        if let Ok(mut bar) = self.0.lock() {
+            if let Some(b) = bar.take() {
+                b.finish_and_clear();
+            }
+        }
+    }
 }
 
 /// A progress bar on stderr for the model ladder.

@@ -1,10 +1,10 @@
 //! The `identify --report` JSON (SPEC.md "Reports"), with the fields SPEC.md shows first and in
 //! its order, and what else a technician needs after them. Numbers are in the robot file's units.
 
-use super::identifiability::{Observability, Unidentifiable};
-use super::lm::Damping;
 use super::run::{BaseMode, MeasureKind};
-use super::solver::{SolverKind, Stop};
+use crate::solve::identifiability::{Observability, Unidentifiable};
+pub use crate::solve::solver::Convergence;
+use crate::solve::solver::{SolverKind, Stop};
 use crate::units::Units;
 use serde::Serialize;
 
@@ -198,23 +198,6 @@ pub struct TestFit {
     /// RMS orientation error after (pose logs).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rms_rotation_after: Option<f64>,
-}
-
-/// The convergence criteria in force and the one that stopped the solver.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Convergence {
-    /// Which criterion stopped the solver.
-    pub stop: Stop,
-    /// The same in words.
-    pub reason: String,
-    /// The criteria, in words.
-    pub criteria: String,
-    /// Damping law (lm).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub damping: Option<Damping>,
-    /// Ridge coefficient (linear).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub ridge: Option<f64>,
 }
 
 /// A pair of strongly correlated estimates.

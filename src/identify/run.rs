@@ -456,6 +456,8 @@ pub(crate) struct FitResult {
     pub(crate) model: Option<ErrorModel>,
     /// What a derivative-free search did.
     pub(crate) search: Option<super::metaheuristic::SearchRecord>,
+    /// How the solver converged, in its own words.
+    pub(crate) convergence: Convergence,
     /// Residual norm of every training measurement (mm) at the start and at the answer.
     pub(crate) norms_start: Vec<f64>,
     pub(crate) norms: Vec<f64>,
@@ -515,7 +517,7 @@ pub(crate) fn fit(
         ));
     }
     let model = cfg.model.as_ref();
-    if model.is_some() && cfg.solver.is_metaheuristic() {
+    if model.is_some() && !cfg.solver.fits_terms() {
         return Err(Error::Usage(format!(
             "--solver {} searches the geometric parameters only; fit a model with terms (--model) with lm or linear",
             cfg.solver.name()
@@ -535,30 +537,21 @@ pub(crate) fn fit(
     let identified = set.subset(&analysis.identifiable);
     let problem = problem_of(train, &chain0, model, &identified, weight, ridge);
     let x0 = vec![0.0; identified.len()];
-    let mut robust_fit = None;
-    let (solution, search) = if cfg.solver.is_metaheuristic() {
-        let (s, r) = super::search::identify_search(
-            cfg.solver,
-            &chain0,
-            &identified,
-            train,
-            problem.as_ref(),
-            &cfg.options,
-            start.units,
-        )?;
-        (s, Some(r))
-    } else {
-        let (s, r) = robust::solve(
-            cfg.solver,
-            problem.as_ref(),
-            &x0,
-            train.len(),
-            &cfg.options,
-            &cfg.robust,
-        )?;
-        robust_fit = r;
-        (s, None)
-    };
+    let solver = super::search::solver_for(
+        cfg.solver,
+        &chain0,
+        &identified,
+        train,
+        &cfg.options,
+        start.units,
+    );
+    let (solution, robust_fit) =
+        robust::solve_with(problem.as_ref(), &x0, train.len(), &cfg.robust, &|p, x| {
+            solver.solve(p, x)
+        })?;
+    let convergence = solver.convergence(solution.stop);
+    let search = solution.search.clone();
+    drop(solver);
     let (chain, model) = match model {
         Some(m) => {
             let p = ModelProblem::new(&chain0, m, &identified, train, weight, 0.0);
@@ -579,6 +572,7 @@ pub(crate) fn fit(
     )?;
     Ok(FitResult {
         outliers,
+        convergence,
         solution,
         identified,
         unidentifiable: analysis.unidentifiable,
@@ -975,19 +969,11 @@ pub fn identify(
                 }
                 _ => fset.params.retain(|p| p.group != ParamGroup::Base),
             }
-            // A derivative-free search of the full set would be slow and is not what is being
-            // compared: the full set is fitted by lm.
-            let lm_cfg;
-            let fcfg = if cfg.solver.is_metaheuristic() {
-                lm_cfg = Config {
-                    solver: SolverKind::Lm,
-                    ..cfg.clone()
-                };
-                &lm_cfg
-            } else {
-                cfg
+            let fcfg = Config {
+                solver: cfg.solver.for_comparison(),
+                ..cfg.clone()
             };
-            let fr = fit(&start, &fset, train, weight, fcfg, &meta.source)?;
+            let fr = fit(&start, &fset, train, weight, &fcfg, &meta.source)?;
             let (fsp, _) = error_sums_of(&fr.kinematics(), train);
             Some(Comparison {
                 full_parameters: fr.identified.len(),
@@ -1007,22 +993,6 @@ pub fn identify(
             robot.path
         ));
     }
-    let lm_opts = &cfg.options.lm;
-    let criteria = match cfg.solver {
-        SolverKind::Lm => format!(
-            "converged when an accepted step lowers the sum of squares by less than {:e} of it, or the column-scaled step is below {:e} of the scaled parameters, or every Jacobian column's cosine with the residuals is below {:e}; at most {} iterations",
-            lm_opts.ftol, lm_opts.xtol, lm_opts.gtol, lm_opts.max_iterations
-        ),
-        SolverKind::Linear => "one linearised least-squares step from the start model (Zhong and Lewis eq. 4; eq. 17 with a ridge); no iteration".to_string(),
-        SolverKind::De | SolverKind::Pso | SolverKind::Abc | SolverKind::Gsa => format!(
-            "derivative-free search of the mean 3D error (Khanesar et al. eq. 11) for a fixed number of iterations, no convergence test{}",
-            if cfg.options.meta.polish {
-                format!("; then Levenberg-Marquardt: converged when an accepted step lowers the sum of squares by less than {:e} of it, or the scaled step is below {:e}, or every column's cosine with the residuals is below {:e}", lm_opts.ftol, lm_opts.xtol, lm_opts.gtol)
-            } else {
-                String::new()
-            }
-        ),
-    };
     let report = Report {
         robot: robot.name.clone(),
         units: u,
@@ -1045,17 +1015,7 @@ pub fn identify(
         test: test_fit,
         base: cfg.base,
         orientation_weight: is_pose.then(|| u.len_out(weight)),
-        convergence: Convergence {
-            stop: sol.stop,
-            reason: sol.stop.describe().to_string(),
-            criteria,
-            damping: (cfg.solver == SolverKind::Lm).then_some(lm_opts.damping),
-            ridge: if cfg.solver == SolverKind::Linear {
-                cfg.options.linear.ridge
-            } else {
-                None
-            },
-        },
+        convergence: result.convergence.clone(),
         observability: obs,
         correlated,
         comparison,
@@ -1161,11 +1121,7 @@ pub fn worse_warning(solver: SolverKind, before: f64, after: f64, unit: &str) ->
     format!(
         "the {} fit ended worse than the start model (RMS {before:.6} -> {after:.6} {unit}): the calibrated robot is not better than the nominal one{}",
         solver.name(),
-        if solver.is_metaheuristic() {
-            "; use --solver lm, or --polish, or more --iterations / a larger --population"
-        } else {
-            "; check the log for outliers and the parameter set"
-        }
+        solver.worse_advice()
     )
 }
 

@@ -1,50 +1,94 @@
-//! A derivative-free search (de, pso, abc, gsa) inside `identify`: the box around the start
-//! values, the measurement frame registered at every evaluation (Khanesar et al. eq. 8-11), the
-//! optional Levenberg-Marquardt polish, and the progress bar.
+//! The solver `identify` runs ([`solver_for`]), and the derivative-free search (de, pso, abc,
+//! gsa) as a [`Solver`] ([`Search`]): the box around the start values, the measurement frame
+//! registered at every evaluation (Khanesar et al. eq. 8-11), the optional Levenberg-Marquardt
+//! polish. Progress goes to the configuration's [`crate::solve::solver::Observer`].
 
+use super::run::Measurements;
 use crate::error::{Error, Result};
-use crate::kinematics::Frame;
+use crate::kinematics::{Chain, Frame};
 use crate::measure::RegisteredPoints;
+use crate::params::ParamSet;
 use crate::solve::metaheuristic::{
     run_in_unit_cube, Bounds, MeanBlockNorm, Objective, PolishRecord, SearchRecord,
 };
+use crate::solve::solver::{Solution, Solver, SolverKind, SolverOptions};
 use crate::solve::{self, Problem};
+use crate::units::Units;
 
-/// A progress bar with the best cost, on standard error and only when it is a terminal.
-pub struct Progress {
-    bar: Option<indicatif::ProgressBar>,
+/// The solver of `kind` with the settings `opts`: lm and linear as they are, a search (de, pso,
+/// abc, gsa) of the parameters `set` of the chain `chain0` on the training measurements `train`.
+/// The one place a solver name becomes a solver.
+pub fn solver_for<'a>(
+    kind: SolverKind,
+    chain0: &'a Chain,
+    set: &'a ParamSet,
+    train: &'a Measurements,
+    opts: &'a SolverOptions,
+    units: Units,
+) -> Box<dyn Solver + 'a> {
+    match kind {
+        SolverKind::Lm => Box::new(opts.lm),
+        SolverKind::Linear => Box::new(opts.linear),
+        SolverKind::De | SolverKind::Pso | SolverKind::Abc | SolverKind::Gsa => Box::new(Search {
+            kind,
+            chain0,
+            set,
+            train,
+            opts,
+            units,
+        }),
+    }
 }
 
-impl Progress {
-    /// A bar of `iterations` steps labelled `name`; hidden unless stderr is a terminal.
-    pub fn new(name: &str, iterations: usize) -> Progress {
-        use std::io::IsTerminal;
-        if crate::io::diag::quiet() || !std::io::stderr().is_terminal() {
-            return Progress { bar: None };
-        }
-        let bar = indicatif::ProgressBar::new(iterations as u64);
-        bar.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{prefix} [{bar:30}] {pos}/{len} iterations, best cost {msg} ({elapsed})",
-            )
-            .expect("template")
-            .progress_chars("=> "),
-        );
-        bar.set_prefix(name.to_string());
-        Progress { bar: Some(bar) }
+/// A derivative-free search inside `identify` ([`identify_search`]) as a [`Solver`].
+pub struct Search<'a> {
+    /// de, pso, abc or gsa.
+    pub kind: SolverKind,
+    /// The start chain the searched values are offsets from.
+    pub chain0: &'a Chain,
+    /// The searched parameters.
+    pub set: &'a ParamSet,
+    /// The training measurements (points are registered at every evaluation).
+    pub train: &'a Measurements,
+    /// The settings (box, seed, polish, the minimisers' own).
+    pub opts: &'a SolverOptions,
+    /// The robot file's units (box widths, the record).
+    pub units: Units,
+}
+
+impl Solver for Search<'_> {
+    fn kind(&self) -> SolverKind {
+        self.kind
     }
-    /// Report an iteration.
-    pub fn update(&self, iteration: usize, best: f64) {
-        if let Some(b) = &self.bar {
-            b.set_position(iteration as u64);
-            b.set_message(format!("{best:.6}"));
+    fn solve(&self, problem: &dyn Problem, x0: &[f64]) -> Result<Solution> {
+        if x0.iter().any(|v| *v != 0.0) {
+            return Err(Error::Failed(format!(
+                "--solver {} searches around the start model: its start values are all 0",
+                self.kind.name()
+            )));
         }
+        let (mut s, r) = identify_search(
+            self.kind,
+            self.chain0,
+            self.set,
+            self.train,
+            problem,
+            self.opts,
+            self.units,
+        )?;
+        s.search = Some(r);
+        Ok(s)
     }
-    /// Remove the bar.
-    pub fn finish(&self) {
-        if let Some(b) = &self.bar {
-            b.finish_and_clear();
-        }
+    fn criteria(&self) -> String {
+        let lm_opts = &self.opts.lm;
+        format!(
+            "derivative-free search of the mean 3D error (Khanesar et al. eq. 11) for a fixed number of iterations, no convergence test{}",
+            if self.opts.meta.polish {
+                format!("; then Levenberg-Marquardt: converged when an accepted step lowers the sum of squares by less than {:e} of it, or the scaled step is below {:e}, or every column's cosine with the residuals is below {:e}", lm_opts.ftol, lm_opts.xtol, lm_opts.gtol)
+            } else {
+                String::new()
+            }
+        )
     }
 }
 
@@ -121,11 +165,11 @@ pub fn identify_search(
         solve::solver::SolverKind::Abc => m.abc.iterations,
         _ => m.gsa.iterations,
     };
-    let bar = Progress::new(kind.name(), iterations);
+    let observer = &opts.observer.0;
     let out = run_in_unit_cube(solver, &cost, &bounds, m.seed, &mut |i, best| {
-        bar.update(i, units.len_out(best))
+        observer.iteration(kind.name(), i, iterations, units.len_out(best))
     });
-    bar.finish();
+    observer.finish(kind.name());
     // The full parameter vector: searched values, and the base from the registration.
     let mut x = vec![0.0; set.len()];
     for (k, &i) in searched.iter().enumerate() {
@@ -200,6 +244,7 @@ pub fn identify_search(
             stop: solve::solver::Stop::Budget,
             iterations: out.iterations,
             ssr_start: Some(ssr_start),
+            search: None,
         }
     };
     Ok((solution, record))

@@ -14,9 +14,9 @@
 //!    touches) and after (the calibrated robot against the identified planes), on the training
 //!    and the held-out touches.
 
-use super::report::{Convergence, Correlation, Fit, ParameterEstimate, Report, Status, TestFit};
+use super::report::{Correlation, Fit, ParameterEstimate, Report, Status, TestFit};
 use super::run::{self, BaseMode, MeasureKind, Outcome};
-use crate::error::{Error, Result};
+use crate::error::{Error, Location, Result};
 use crate::kinematics::Chain;
 use crate::measure::planes::linear::{self as planes_linear, PlanesLinearOptions};
 use crate::measure::planes::observe::{self, GaugeKind};
@@ -26,7 +26,7 @@ use crate::params::ParamSet;
 use crate::robot::Robot;
 use crate::solve::lm::{self, inverse_normal, LmOptions};
 use crate::solve::robust::{self, Loss, OutlierReport, RobustOptions};
-use crate::solve::solver::{SolverKind, Stop};
+use crate::solve::solver::{Solver, SolverKind};
 use crate::solve::{identifiability, normal_equations};
 use serde::Serialize;
 
@@ -45,6 +45,28 @@ pub struct PlanesConfig {
     pub seed: u64,
     /// The loss, its scale and whether to refit without outliers (lm only).
     pub robust: RobustOptions,
+    /// Correlation above which a pair of estimates is warned about.
+    pub correlation_threshold: f64,
+}
+
+impl PlanesConfig {
+    /// The touch settings of an identification configuration: its solver, lm settings, ridge
+    /// (as eq. 17's alpha of the plane models), split, loss and correlation threshold. The one place a
+    /// [`run::Config`] becomes a [`PlanesConfig`].
+    pub fn from_config(cfg: &run::Config) -> PlanesConfig {
+        PlanesConfig {
+            solver: cfg.solver,
+            lm: cfg.options.lm,
+            linear: PlanesLinearOptions {
+                ridge: cfg.options.linear.ridge.unwrap_or(0.0),
+                ..PlanesLinearOptions::default()
+            },
+            train: cfg.train,
+            seed: cfg.seed,
+            robust: cfg.robust,
+            correlation_threshold: cfg.correlation_threshold,
+        }
+    }
 }
 
 impl Default for PlanesConfig {
@@ -56,6 +78,7 @@ impl Default for PlanesConfig {
             train: None,
             seed: 0,
             robust: RobustOptions::default(),
+            correlation_threshold: run::Config::default().correlation_threshold,
         }
     }
 }
@@ -199,10 +222,10 @@ pub fn identify_planes(
         .collect();
     let free = params.subset(&keep);
     if free.is_empty() {
-        return Err(Error::BadData(format!(
-            "{}: the touches identify none of the chosen parameters",
-            meta.source
-        )));
+        return Err(Error::input(
+            Location::file(&meta.source),
+            "the touches identify none of the chosen parameters",
+        ));
     }
     let elements = free.elements();
     let ne = elements.len();
@@ -212,12 +235,14 @@ pub fn identify_planes(
         .map(|s| keep.iter().map(|&i| s.row[i]).collect());
     let unknowns = ne + model.dim();
     if train.len() < unknowns {
-        return Err(Error::BadData(format!(
-            "{}: {} training touches for {unknowns} unknowns ({ne} robot and {} plane parameters); touch the planes more often",
-            meta.source,
-            train.len(),
-            model.dim()
-        )));
+        return Err(Error::input(
+            Location::file(&meta.source),
+            format!(
+                "{} training touches for {unknowns} unknowns ({ne} robot and {} plane parameters); touch the planes more often",
+                train.len(),
+                model.dim()
+            ),
+        ));
     }
     let x0 = {
         let mut x = vec![0.0; ne];
@@ -258,7 +283,7 @@ pub fn identify_planes(
         warnings.push(msg);
     }
     let mut robust_fit = None;
-    let (x, final_model, stop, iterations, criteria) = match cfg.solver {
+    let (x, final_model, stop, iterations, convergence) = match cfg.solver {
         SolverKind::De | SolverKind::Pso | SolverKind::Abc | SolverKind::Gsa => {
             return Err(crate::error::Error::Usage(format!(
                 "--solver {} searches point and pose logs; a touch log with --planes is identified by lm or linear",
@@ -274,20 +299,15 @@ pub fn identify_planes(
                 gauge: gauge.clone(),
             };
             let (sol, r) = robust::solve_with(&prob, &x0, train.len(), &cfg.robust, &|p, x| {
-                lm::solve(p, x, &cfg.lm)
+                cfg.lm.solve(p, x)
             })?;
             robust_fit = r;
-            let o = &cfg.lm;
-            (
-                sol.x,
-                model.clone(),
-                sol.stop,
-                sol.iterations,
-                format!(
-                    "joint model of robot and plane parameters (residual normal . p - offset per touch); converged when an accepted step lowers the sum of squares by less than {:e} of it, or the column-scaled step is below {:e} of the scaled parameters, or every Jacobian column's cosine with the residuals is below {:e}; at most {} iterations",
-                    o.ftol, o.xtol, o.gtol, o.max_iterations
-                ),
-            )
+            let mut c = cfg.lm.convergence(sol.stop);
+            c.criteria = format!(
+                "joint model of robot and plane parameters (residual normal . p - offset per touch); {}",
+                c.criteria
+            );
+            (sol.x, model.clone(), sol.stop, sol.iterations, c)
         }
         SolverKind::Linear => {
             let res = planes_linear::solve(
@@ -306,16 +326,9 @@ pub fn identify_planes(
             (
                 x,
                 after,
-                if res.converged {
-                    Stop::Cost
-                } else {
-                    Stop::MaxIterations
-                },
+                res.stop(),
                 res.iterations,
-                format!(
-                    "Zhong and Lewis's linear models ({} equations: coplanarity of four consecutive touches, eq. 12, for planes of unknown orientation; differences of consecutive touches along the normal, eq. 14-16, for known orientation; absolute rows for known offsets and distances), regularised least squares (eq. 17, ridge {:e} on the column-scaled step), rebuilt at the updated model until the discrepancy |dX|^2 stops falling (at most {} updates); then the unknown plane parameters fitted to the calibrated touches",
-                    res.rows, cfg.linear.ridge, cfg.linear.max_iterations
-                ),
+                res.convergence(&cfg.linear),
             )
         }
     };
@@ -347,7 +360,7 @@ pub fn identify_planes(
     let mut names = free.names();
     names.extend(final_model.names.iter().cloned());
     let correlated: Vec<Correlation> = match &inv {
-        Some(c) => identifiability::correlated_pairs(c, &names, 0.95)
+        Some(c) => identifiability::correlated_pairs(c, &names, cfg.correlation_threshold)
             .into_iter()
             .filter(|(a, b, _)| !a.starts_with("plane.") && !b.starts_with("plane."))
             .map(|(a, b, r)| Correlation { a, b, r })
@@ -469,13 +482,7 @@ pub fn identify_planes(
         }),
         base: BaseMode::Fixed,
         orientation_weight: None,
-        convergence: Convergence {
-            stop,
-            reason: stop.describe().to_string(),
-            criteria,
-            damping: (cfg.solver == SolverKind::Lm).then_some(cfg.lm.damping),
-            ridge: (cfg.solver == SolverKind::Linear).then_some(cfg.linear.ridge),
-        },
+        convergence,
         observability,
         correlated,
         comparison: None,

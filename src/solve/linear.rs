@@ -46,5 +46,6 @@ pub fn solve(problem: &dyn Problem, x0: &[f64], opts: &LinearOptions) -> Result<
         iterations: 1,
         ssr_start: Some(start.ssr),
         normal,
+        search: None,
     })
 }

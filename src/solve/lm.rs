@@ -165,6 +165,7 @@ fn solve_direct(problem: &dyn Problem, x0: &[f64], opts: &LmOptions, mu0: f64) -
         iterations,
         ssr_start: Some(ssr_start),
         normal,
+        search: None,
     };
     if k == 0 {
         return Ok(finish(x, Stop::Gradient, 0, cur));

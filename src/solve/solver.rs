@@ -2,12 +2,139 @@
 //!
 //! Every solver works on a [`Problem`] (any measurement kind) from a start `x0` and returns a
 //! [`Solution`]: the parameters, whether and why it stopped, and the normal equations at the
-//! answer (from which the standard deviations and the condition number are computed). To add a
-//! solver, add a variant to [`SolverKind`] and an arm to [`solve`].
+//! answer (from which the standard deviations and the condition number are computed).
+//!
+//! Every solver implements [`Solver`]: it solves, and it describes its own convergence criteria
+//! and settings for the report ([`Solver::convergence`]), so no caller writes a solver's text.
+//! While it runs it may tell an [`Observer`] how far it is (the command line draws a progress
+//! bar from that; the library draws nothing). To add a solver, add a variant to [`SolverKind`],
+//! implement [`Solver`] for its settings, and map the variant to it where `identify` chooses its
+//! solver (`identify::search::solver_for`).
 
+use super::lm::Damping;
 use super::{linear, lm, Normal, Problem};
 use crate::error::Result;
 use serde::Serialize;
+use std::sync::Arc;
+
+/// One solver over the one problem definition: Levenberg-Marquardt ([`lm::LmOptions`]), the
+/// linear step and ridge ([`linear::LinearOptions`]), and the derivative-free searches inside
+/// `identify` all implement it.
+pub trait Solver {
+    /// Which solver this is (the report's `solver`).
+    fn kind(&self) -> SolverKind;
+    /// Minimise the sum of squares of `problem` from `x0`.
+    fn solve(&self, problem: &dyn Problem, x0: &[f64]) -> Result<Solution>;
+    /// The convergence criteria in force, in words, for the report.
+    fn criteria(&self) -> String;
+    /// The report's record of how a solution that stopped at `stop` converged: the criterion
+    /// that stopped it, the criteria in force and the solver's settings that shape it.
+    fn convergence(&self, stop: Stop) -> Convergence {
+        Convergence {
+            stop,
+            reason: stop.describe().to_string(),
+            criteria: self.criteria(),
+            damping: None,
+            ridge: None,
+        }
+    }
+}
+
+/// The convergence criteria in force and the one that stopped the solver.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Convergence {
+    /// Which criterion stopped the solver.
+    pub stop: Stop,
+    /// The same in words.
+    pub reason: String,
+    /// The criteria, in words.
+    pub criteria: String,
+    /// Damping law (lm).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub damping: Option<Damping>,
+    /// Ridge coefficient (linear).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ridge: Option<f64>,
+}
+
+impl Solver for lm::LmOptions {
+    fn kind(&self) -> SolverKind {
+        SolverKind::Lm
+    }
+    fn solve(&self, problem: &dyn Problem, x0: &[f64]) -> Result<Solution> {
+        lm::solve(problem, x0, self)
+    }
+    fn criteria(&self) -> String {
+        format!(
+            "converged when an accepted step lowers the sum of squares by less than {:e} of it, or the column-scaled step is below {:e} of the scaled parameters, or every Jacobian column's cosine with the residuals is below {:e}; at most {} iterations",
+            self.ftol, self.xtol, self.gtol, self.max_iterations
+        )
+    }
+    fn convergence(&self, stop: Stop) -> Convergence {
+        Convergence {
+            stop,
+            reason: stop.describe().to_string(),
+            criteria: self.criteria(),
+            damping: Some(self.damping),
+            ridge: None,
+        }
+    }
+}
+
+impl Solver for linear::LinearOptions {
+    fn kind(&self) -> SolverKind {
+        SolverKind::Linear
+    }
+    fn solve(&self, problem: &dyn Problem, x0: &[f64]) -> Result<Solution> {
+        linear::solve(problem, x0, self)
+    }
+    fn criteria(&self) -> String {
+        "one linearised least-squares step from the start model (Zhong and Lewis eq. 4; eq. 17 with a ridge); no iteration".to_string()
+    }
+    fn convergence(&self, stop: Stop) -> Convergence {
+        Convergence {
+            stop,
+            reason: stop.describe().to_string(),
+            criteria: self.criteria(),
+            damping: None,
+            ridge: self.ridge,
+        }
+    }
+}
+
+/// What a running solver tells whoever watches it. The command line feeds a progress bar from
+/// it; the library never draws one.
+pub trait Observer: Send + Sync {
+    /// Solver `name` finished iteration `iteration` of `total`; the best cost so far is `best`
+    /// (in the robot file's length unit).
+    fn iteration(&self, name: &str, iteration: usize, total: usize, best: f64);
+    /// Solver `name` is done.
+    fn finish(&self, name: &str);
+}
+
+/// An [`Observer`] that ignores everything (the default).
+pub struct Silent;
+
+impl Observer for Silent {
+    fn iteration(&self, _: &str, _: usize, _: usize, _: f64) {}
+    fn finish(&self, _: &str) {}
+}
+
+/// An [`Observer`] a configuration can carry and clone.
+#[derive(Clone)]
+pub struct SharedObserver(pub Arc<dyn Observer>);
+
+impl Default for SharedObserver {
+    fn default() -> Self {
+        SharedObserver(Arc::new(Silent))
+    }
+}
+
+impl std::fmt::Debug for SharedObserver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("SharedObserver")
+    }
+}
 
 /// Which search `identify` runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -39,6 +166,30 @@ impl SolverKind {
             SolverKind::Gsa => "gsa",
         }
     }
+    /// Whether it fits error-model terms with the chain (lm, linear) or only the geometric
+    /// parameters (the searches).
+    pub fn fits_terms(self) -> bool {
+        !self.is_metaheuristic()
+    }
+    /// The solver that fits a fuller parameter set to compare the chosen one with: itself, or lm
+    /// for a search (a derivative-free search of the full set would be slow, and is not what is
+    /// being compared).
+    pub fn for_comparison(self) -> SolverKind {
+        if self.is_metaheuristic() {
+            SolverKind::Lm
+        } else {
+            self
+        }
+    }
+    /// What to try when a fit of this solver ended worse than its start model (the end of the
+    /// warning).
+    pub fn worse_advice(self) -> &'static str {
+        if self.is_metaheuristic() {
+            "; use --solver lm, or --polish, or more --iterations / a larger --population"
+        } else {
+            "; check the log for outliers and the parameter set"
+        }
+    }
     /// Whether this is a derivative-free search over a box ([`super::metaheuristic`]).
     pub fn is_metaheuristic(self) -> bool {
         matches!(
@@ -57,6 +208,8 @@ pub struct SolverOptions {
     pub linear: linear::LinearOptions,
     /// Derivative-free search settings (de, pso, abc, gsa).
     pub meta: super::metaheuristic::SearchOptions,
+    /// Who watches the solver run (a progress bar on the command line).
+    pub observer: SharedObserver,
 }
 
 /// Why a solver stopped.
@@ -121,6 +274,8 @@ pub struct Solution {
     pub ssr_start: Option<f64>,
     /// The normal equations at `x` (their `ssr` is the final sum of squares).
     pub normal: Normal,
+    /// What a derivative-free search did (de, pso, abc, gsa), for the report.
+    pub search: Option<super::metaheuristic::SearchRecord>,
 }
 
 impl Solution {
@@ -130,7 +285,8 @@ impl Solution {
     }
 }
 
-/// Run the chosen solver on `problem` from `x0`.
+/// Run the least-squares solver `kind` (lm or linear) on `problem` from `x0`; the searches
+/// (de, pso, abc, gsa) need the parameters' units and run through `identify::search`.
 pub fn solve(
     kind: SolverKind,
     problem: &dyn Problem,
@@ -138,8 +294,8 @@ pub fn solve(
     opts: &SolverOptions,
 ) -> Result<Solution> {
     match kind {
-        SolverKind::Lm => lm::solve(problem, x0, &opts.lm),
-        SolverKind::Linear => linear::solve(problem, x0, &opts.linear),
+        SolverKind::Lm => opts.lm.solve(problem, x0),
+        SolverKind::Linear => opts.linear.solve(problem, x0),
         SolverKind::De | SolverKind::Pso | SolverKind::Abc | SolverKind::Gsa => {
             Err(crate::error::Error::Failed(format!(
                 "--solver {} searches a box whose sides depend on each parameter's unit; it runs through run::identify (metaheuristic::identify_search)",

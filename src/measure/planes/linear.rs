@@ -28,6 +28,7 @@ use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Twist};
 use crate::measure::planes::problem::{NormalSpec, OffsetSpec, PlaneModel};
 use crate::measure::planes::{Planes, Touches};
+use crate::solve::solver::{Convergence, Stop};
 use nalgebra::{DMatrix, DVector, Vector3};
 use serde::Serialize;
 
@@ -63,6 +64,32 @@ pub struct PlanesLinearResult {
     pub converged: bool,
     /// Rows of the linear model.
     pub rows: usize,
+}
+
+impl PlanesLinearResult {
+    /// Why the updates stopped: the discrepancy stopped falling, or the update limit.
+    pub fn stop(&self) -> Stop {
+        if self.converged {
+            Stop::Cost
+        } else {
+            Stop::MaxIterations
+        }
+    }
+
+    /// The report's record of how these models converged under `opts` (the solver's own words).
+    pub fn convergence(&self, opts: &PlanesLinearOptions) -> Convergence {
+        let stop = self.stop();
+        Convergence {
+            stop,
+            reason: stop.describe().to_string(),
+            criteria: format!(
+                "Zhong and Lewis's linear models ({} equations: coplanarity of four consecutive touches, eq. 12, for planes of unknown orientation; differences of consecutive touches along the normal, eq. 14-16, for known orientation; absolute rows for known offsets and distances), regularised least squares (eq. 17, ridge {:e} on the column-scaled step), rebuilt at the updated model until the discrepancy |dX|^2 stops falling (at most {} updates); then the unknown plane parameters fitted to the calibrated touches",
+                self.rows, opts.ridge, opts.max_iterations
+            ),
+            damping: None,
+            ridge: Some(opts.ridge),
+        }
+    }
 }
 
 /// Check that the linear models can use what the plane file says (see the module documentation):
