@@ -358,11 +358,46 @@ pub fn run(a: SimulateArgs) -> Result<()> {
         .as_ref()
         .map(|p| crate::plan::read_configurations(&crate::io::Input::Path(p.clone()), &robot))
         .transpose()?;
-    let configs = match (&planned, &region) {
-        (Some(p), _) => p.configs.clone(),
-        (None, Some(r)) => simulate::region_configurations(&robot, r, count, &mut cfg_rng)?,
-        (None, None) => simulate::random_configurations(&robot, count, &mut cfg_rng),
+    // The true robot with its non-geometric terms, when the robot file carries fitted ones.
+    let kin = crate::model::record::kinematics(&truth.robot);
+    let mut noise_rng = simulate::rng(a.seed, Stream::Noise);
+    let Some(planned) = planned else {
+        let region_configs = match &region {
+            Some(r) => Some(simulate::region_configurations(
+                &robot,
+                r,
+                count,
+                &mut cfg_rng,
+            )?),
+            None => None,
+        };
+        let label = region
+            .as_ref()
+            .map(|r| a.region_label.clone().unwrap_or_else(|| r.label(&robot)));
+        let count = region_configs.as_ref().map_or(count, Vec::len);
+        return stream_log(
+            &a,
+            &robot,
+            &truth,
+            count,
+            label.as_deref(),
+            |from, n| match &region_configs {
+                Some(c) => c[from..from + n].to_vec(),
+                None => simulate::random_configurations(&robot, n, &mut cfg_rng),
+            },
+            |configs, labels| match a.measure {
+                Measure::Poses => {
+                    let poses = simulate::poses_of(&kin, configs, &noise, &mut noise_rng);
+                    simulate::csv::poses_rows(&robot, &poses, labels)
+                }
+                _ => {
+                    let pts = simulate::points_of(&kin, configs, &noise, &mut noise_rng);
+                    simulate::csv::points_rows(&robot, &pts, labels)
+                }
+            },
+        );
     };
+    let configs = planned.configs.clone();
     let labels_vec: Option<Vec<String>> = region
         .as_ref()
         .map(|r| vec![a.region_label.clone().unwrap_or_else(|| r.label(&robot)); configs.len()]);
@@ -370,9 +405,6 @@ pub fn run(a: SimulateArgs) -> Result<()> {
         first_id: 1,
         regions: labels_vec.as_deref(),
     };
-    // The true robot with its non-geometric terms, when the robot file carries fitted ones.
-    let kin = crate::model::record::kinematics(&truth.robot);
-    let mut noise_rng = simulate::rng(a.seed, Stream::Noise);
     let text = match a.measure {
         Measure::Points => {
             let pts = simulate::points_of(&kin, &configs, &noise, &mut noise_rng);
@@ -384,11 +416,65 @@ pub fn run(a: SimulateArgs) -> Result<()> {
         }
         Measure::Stream | Measure::Planes => unreachable!("handled by run_stream, run_planes"),
     };
-    let text = match &planned {
-        Some(p) => crate::plan::file::label_log(&text, p),
-        None => text,
-    };
+    let text = crate::plan::file::label_log(&text, &planned);
     write_log_and_truth(&a, &robot, &truth, &text)
+}
+
+/// Rows a streamed log is simulated and written in: a block of configurations is drawn, measured
+/// and formatted (on all cores), written, and dropped before the next, so memory does not grow
+/// with `--count`. The random streams are drawn in the same order as for the whole log at once,
+/// so the bytes do not depend on the block size.
+const STREAM_BLOCK: usize = 1 << 16;
+
+/// Write a point or pose log of `count` rows block by block to -o (or stdout), and with --truth
+/// the induced errors; `configs(from, n)` gives the next `n` configurations, `rows` measures
+/// and formats them (numbered and labelled by the `Labels` it is given). Nothing is left behind
+/// on failure (the outputs are staged as [`write_outputs`] stages them).
+fn stream_log(
+    a: &SimulateArgs,
+    robot: &Robot,
+    truth: &Truth,
+    count: usize,
+    label: Option<&str>,
+    mut configs: impl FnMut(usize, usize) -> Vec<Vec<f64>>,
+    mut rows: impl FnMut(&[Vec<f64>], &Labels) -> String,
+) -> Result<()> {
+    let mut log = Output::create(OutputTarget::from_option(a.output.as_deref()))?;
+    let header = match a.measure {
+        Measure::Poses => simulate::csv::poses_header(robot, label.is_some()),
+        _ => simulate::csv::points_header(robot, label.is_some()),
+    };
+    log.write_str(&header)?;
+    let labels_block: Option<Vec<String>> =
+        label.map(|l| vec![l.to_string(); count.min(STREAM_BLOCK)]);
+    let mut from = 0;
+    while from < count {
+        let n = STREAM_BLOCK.min(count - from);
+        let block = configs(from, n);
+        let labels = Labels {
+            first_id: from + 1,
+            regions: labels_block.as_deref().map(|l| &l[..n]),
+        };
+        log.write_str(&rows(&block, &labels))?;
+        from += n;
+    }
+    let truth_out = match a.truth.as_deref() {
+        Some(p) => {
+            let mut o = Output::create(OutputTarget::from_option(Some(p)))?;
+            o.write_str(&simulate::write_truth_json(
+                robot,
+                &truth.induced,
+                Some(a.seed),
+            ))?;
+            Some(o)
+        }
+        None => None,
+    };
+    log.commit()?;
+    if let Some(o) = truth_out {
+        o.commit()?;
+    }
+    Ok(())
 }
 
 /// Write the log to -o (or stdout) and, with --truth, the induced errors.
