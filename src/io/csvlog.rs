@@ -200,8 +200,11 @@ const NOT_UTF8_FIX: &str = "a byte that is not UTF-8 (Windows-1252 or Latin-1 te
 /// Text from bytes: a UTF-8 byte-order mark is skipped; UTF-16 (byte-order mark FF FE or FE FF,
 /// or NUL bytes) is refused with the conversion to make (exit status 2); bytes that are not
 /// UTF-8 are refused with their line, or replaced (see [`Decoding`]).
-pub fn decode_text(bytes: Vec<u8>, name: &str, how: Decoding) -> Result<String> {
-    let body = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(&bytes);
+pub fn decode_text(mut bytes: Vec<u8>, name: &str, how: Decoding) -> Result<String> {
+    if bytes.starts_with(b"\xEF\xBB\xBF") {
+        bytes.drain(..3);
+    }
+    let body = &bytes[..];
     let utf16 = if body.starts_with(b"\xFF\xFE") {
         Some("UTF-16 little-endian (byte-order mark FF FE)")
     } else if body.starts_with(b"\xFE\xFF") {
@@ -217,13 +220,13 @@ pub fn decode_text(bytes: Vec<u8>, name: &str, how: Decoding) -> Result<String> 
             format!("the file is {what}, not UTF-8 text: save it as UTF-8, e.g. `iconv -f UTF-16 -t UTF-8`"),
         ));
     }
-    match std::str::from_utf8(body) {
-        Ok(t) => Ok(t.to_string()),
+    match String::from_utf8(bytes) {
+        Ok(t) => Ok(t),
         Err(e) => {
-            let line = 1 + body[..e.valid_up_to()]
-                .iter()
-                .filter(|b| **b == b'\n')
-                .count();
+            let valid = e.utf8_error().valid_up_to();
+            let body = e.into_bytes();
+            let body = &body[..];
+            let line = 1 + body[..valid].iter().filter(|b| **b == b'\n').count();
             match how {
                 Decoding::Strict => Err(Error::input(
                     Location::line(name, line as u64),
@@ -474,70 +477,63 @@ pub fn parse_table(text: &str, name: &str, spec: &TableSpec) -> Result<Table> {
         .iter()
         .map(|(c, _)| scale.get(c).copied().unwrap_or(1.0))
         .collect();
-    let mut numbers = NumberReader::new(format.decimal, delimiter);
-    let mut numeric: Vec<Vec<f64>> = vec![Vec::new(); numeric_idx.len()];
-    let mut texts: Vec<Vec<String>> = vec![Vec::new(); text_idx.len()];
-    let mut lines = Vec::new();
-    let mut raw = Vec::new();
-    let mut rec = csv::StringRecord::new();
-    loop {
-        match rdr.read_record(&mut rec) {
-            Ok(false) => break,
-            Ok(true) => {}
-            Err(e) => return Err(csv_error(&e, name)),
-        }
-        let line = rec.position().map_or(0, |p| p.line());
-        if rec.len() == 1 && rec.get(0) == Some("") {
-            continue; // blank line
-        }
-        if rec.len() != headers.len() {
-            return Err(Error::FieldCount {
-                location: Location::line(name, line),
-                expected: headers.len(),
-                found: rec.len(),
+    let ctx = RowContext {
+        name,
+        headers: &headers,
+        numeric: &numeric_idx,
+        scales: &scales,
+        text: &text_idx,
+        keep_raw: spec.keep_raw,
+        decimal: format.decimal,
+        delimiter,
+    };
+    let mut rows = match parallel_body(text, &rdr, &ctx) {
+        Some((start, parts)) => {
+            // Contiguous pieces of the body, each starting at a line start, read on their own;
+            // the first piece's error in file order is the error a single reader meets first.
+            let pieces = split_lines(&text[start..], parts);
+            let mut base = text[..start].bytes().filter(|b| *b == b'\n').count() as u64;
+            let mut jobs = Vec::with_capacity(pieces.len());
+            for piece in &pieces {
+                jobs.push((*piece, base));
+                base += piece.bytes().filter(|b| *b == b'\n').count() as u64;
+            }
+            let ctx = &ctx;
+            let results: Vec<Result<Rows>> = std::thread::scope(|sc| {
+                let handles: Vec<_> = jobs
+                    .into_iter()
+                    .map(|(piece, base)| {
+                        sc.spawn(move || {
+                            let rdr = ctx
+                                .reader()
+                                .has_headers(false)
+                                .flexible(true)
+                                .from_reader(piece.as_bytes());
+                            read_rows(rdr, base, ctx)
+                        })
+                    })
+                    .collect();
+                handles
+                    .into_iter()
+                    .map(|h| {
+                        h.join().unwrap_or_else(|_| {
+                            Err(Error::Failed(
+                                "internal: a log-reading thread failed".into(),
+                            ))
+                        })
+                    })
+                    .collect()
             });
-        }
-        let not_utf8 =
-            |i: usize| Error::input(Location::at(name, line, headers[i].as_str()), NOT_UTF8_FIX);
-        if spec.keep_raw {
-            if let Some(i) = rec.iter().position(|f| f.contains(NOT_UTF8)) {
-                return Err(not_utf8(i));
+            let mut all = Rows::new(ctx);
+            for r in results {
+                all.append(r?);
             }
+            all
         }
-        for (k, (_, terms)) in numeric_idx.iter().enumerate() {
-            let mut v = 0.0;
-            for (coef, idx) in terms {
-                v += match idx {
-                    None => *coef,
-                    Some(i) => {
-                        if rec[*i].contains(NOT_UTF8) {
-                            return Err(not_utf8(*i));
-                        }
-                        let col = headers[*i].as_str();
-                        coef * numbers.parse(&rec[*i], || Location::at(name, line, col))?
-                    }
-                };
-            }
-            v *= scales[k];
-            if !v.is_finite() {
-                return Err(Error::input(
-                    Location::at(name, line, numeric_idx[k].0.as_str()),
-                    "the value is not a finite number",
-                ));
-            }
-            numeric[k].push(v);
-        }
-        for (k, (_, i)) in text_idx.iter().enumerate() {
-            if rec[*i].contains(NOT_UTF8) {
-                return Err(not_utf8(*i));
-            }
-            texts[k].push(rec[*i].to_string());
-        }
-        lines.push(line);
-        if spec.keep_raw {
-            raw.push(rec.clone());
-        }
-    }
+        None => read_rows(rdr, 0, &ctx)?,
+    };
+    let numeric = &mut rows.numeric;
+    let lines = &rows.lines;
     if format.orientation == Orientation::RotVec {
         let col = |c: &str| numeric_idx.iter().position(|(n, _)| n == c);
         if let (Some(a), Some(b), Some(c)) = (col("rx"), col("ry"), col("rz")) {
@@ -573,12 +569,203 @@ pub fn parse_table(text: &str, name: &str, spec: &TableSpec) -> Result<Table> {
         numeric: numeric_idx
             .into_iter()
             .map(|(c, _)| c)
-            .zip(numeric)
+            .zip(rows.numeric)
             .collect(),
-        text: text_idx.into_iter().map(|(c, _)| c).zip(texts).collect(),
-        lines,
-        raw,
+        text: text_idx
+            .into_iter()
+            .map(|(c, _)| c)
+            .zip(rows.texts)
+            .collect(),
+        lines: rows.lines,
+        raw: rows.raw,
     })
+}
+
+/// Smallest body (bytes) read on several cores: below it a second thread costs more than it
+/// saves.
+const PARALLEL_BYTES: usize = 4 << 20;
+
+/// How a numeric column is computed: terms (factor, header index, or none for a constant).
+type Terms = Vec<(f64, Option<usize>)>;
+
+/// What reading a log's rows needs to know (see [`parse_table`]).
+struct RowContext<'a> {
+    name: &'a str,
+    headers: &'a [String],
+    numeric: &'a [(String, Terms)],
+    scales: &'a [f64],
+    text: &'a [(String, usize)],
+    keep_raw: bool,
+    decimal: crate::io::logformat::Decimal,
+    delimiter: u8,
+}
+
+impl RowContext<'_> {
+    /// The csv reader settings of every log.
+    fn reader(&self) -> csv::ReaderBuilder {
+        let mut b = csv::ReaderBuilder::new();
+        b.delimiter(self.delimiter)
+            .trim(csv::Trim::All)
+            .comment(Some(b'#'));
+        b
+    }
+}
+
+/// The rows of a log (or of a piece of it), column by column.
+struct Rows {
+    numeric: Vec<Vec<f64>>,
+    texts: Vec<Vec<String>>,
+    lines: Vec<u64>,
+    raw: Vec<csv::StringRecord>,
+}
+
+impl Rows {
+    fn new(ctx: &RowContext) -> Rows {
+        Rows {
+            numeric: vec![Vec::new(); ctx.numeric.len()],
+            texts: vec![Vec::new(); ctx.text.len()],
+            lines: Vec::new(),
+            raw: Vec::new(),
+        }
+    }
+    fn append(&mut self, mut other: Rows) {
+        for (a, b) in self.numeric.iter_mut().zip(&mut other.numeric) {
+            a.append(b);
+        }
+        for (a, b) in self.texts.iter_mut().zip(&mut other.texts) {
+            a.append(b);
+        }
+        self.lines.append(&mut other.lines);
+        self.raw.append(&mut other.raw);
+    }
+}
+
+/// Whether the rows after the header that `rdr` has read may be read in pieces on several
+/// cores, and if so where they start (a line start) and into how many pieces: a large body
+/// without quotes (a quoted field may hold a line end), and a decimal mark that cannot change
+/// meaning between rows (`--decimal auto` with a `;` or tab separator remembers the first mark
+/// it sees, so it is read in order).
+fn parallel_body(text: &str, rdr: &csv::Reader<&[u8]>, ctx: &RowContext) -> Option<(usize, usize)> {
+    let threads = crate::identify::threads();
+    if threads <= 1
+        || text.len() < PARALLEL_BYTES
+        || (ctx.decimal == crate::io::logformat::Decimal::Auto && ctx.delimiter != b',')
+        || text.as_bytes().contains(&b'"')
+    {
+        return None;
+    }
+    let b = text.as_bytes();
+    let at = rdr.position().byte() as usize;
+    let start = if at > 0 && at <= b.len() && b[at - 1] == b'\n' {
+        at
+    } else if at < b.len() && b[at] == b'\n' {
+        at + 1
+    } else {
+        return None;
+    };
+    Some((start, threads))
+}
+
+/// `text` cut into at most `parts` pieces of about equal length, each ending after a line end
+/// (the last at the end of `text`).
+fn split_lines(text: &str, parts: usize) -> Vec<&str> {
+    let b = text.as_bytes();
+    let mut pieces = Vec::with_capacity(parts);
+    let mut from = 0;
+    for k in 1..parts {
+        let target = (b.len() * k / parts).max(from);
+        let Some(nl) = b[target..].iter().position(|c| *c == b'\n') else {
+            break;
+        };
+        let end = target + nl + 1;
+        pieces.push(&text[from..end]);
+        from = end;
+    }
+    pieces.push(&text[from..]);
+    pieces
+}
+
+/// Read every row of `rdr` (positioned after the header; its line numbers count from
+/// `line_base`), checking each as [`parse_table`] documents. Fields are read as bytes and
+/// parsed in place: no field is copied unless it is a text column or the raw rows are kept.
+fn read_rows(mut rdr: csv::Reader<&[u8]>, line_base: u64, ctx: &RowContext) -> Result<Rows> {
+    let name = ctx.name;
+    let headers = ctx.headers;
+    let mut numbers = NumberReader::new(ctx.decimal, ctx.delimiter);
+    let mut out = Rows::new(ctx);
+    let mut rec = csv::ByteRecord::new();
+    // The csv reader trims ASCII white space; a text log may hold other white space (as
+    // `str::trim` sees it), which a field loses too.
+    fn field(rec: &csv::ByteRecord, i: usize) -> &str {
+        std::str::from_utf8(&rec[i]).unwrap_or("").trim()
+    }
+    loop {
+        match rdr.read_byte_record(&mut rec) {
+            Ok(false) => break,
+            Ok(true) => {}
+            Err(e) => return Err(csv_error(&e, name)),
+        }
+        let line = line_base + rec.position().map_or(0, |p| p.line());
+        // A reader of the whole log refuses a wrong field count before it skips a blank line.
+        // (a whitespace-only line is one field: blank only in a one-column log).
+        if rec.len() != headers.len() {
+            return Err(Error::FieldCount {
+                location: Location::line(name, line),
+                expected: headers.len(),
+                found: rec.len(),
+            });
+        }
+        if rec.len() == 1 && field(&rec, 0).is_empty() {
+            continue; // blank line
+        }
+        let not_utf8 =
+            |i: usize| Error::input(Location::at(name, line, headers[i].as_str()), NOT_UTF8_FIX);
+        if ctx.keep_raw {
+            if let Some(i) = (0..rec.len()).find(|&i| field(&rec, i).contains(NOT_UTF8)) {
+                return Err(not_utf8(i));
+            }
+        }
+        for (k, (_, terms)) in ctx.numeric.iter().enumerate() {
+            let mut v = 0.0;
+            for (coef, idx) in terms {
+                v += match idx {
+                    None => *coef,
+                    Some(i) => {
+                        let f = field(&rec, *i);
+                        if f.contains(NOT_UTF8) {
+                            return Err(not_utf8(*i));
+                        }
+                        let col = headers[*i].as_str();
+                        coef * numbers.parse(f, || Location::at(name, line, col))?
+                    }
+                };
+            }
+            v *= ctx.scales[k];
+            if !v.is_finite() {
+                return Err(Error::input(
+                    Location::at(name, line, ctx.numeric[k].0.as_str()),
+                    "the value is not a finite number",
+                ));
+            }
+            out.numeric[k].push(v);
+        }
+        for (k, (_, i)) in ctx.text.iter().enumerate() {
+            let f = field(&rec, *i);
+            if f.contains(NOT_UTF8) {
+                return Err(not_utf8(*i));
+            }
+            out.texts[k].push(f.to_string());
+        }
+        out.lines.push(line);
+        if ctx.keep_raw {
+            let mut raw = csv::StringRecord::from_byte_record(rec.clone()).map_err(|e| {
+                Error::input(Location::line(name, line), format!("not UTF-8 text: {e}"))
+            })?;
+            raw.trim();
+            out.raw.push(raw);
+        }
+    }
+    Ok(out)
 }
 
 /// A `csv` reader error as kincal's: the file and line, a wrong field count with both counts,

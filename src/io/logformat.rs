@@ -691,14 +691,31 @@ impl NumberReader {
             if s.matches(',').count() > 1 {
                 return bad(format!("expected a number, found '{s}'"));
             }
-            s.replace(',', ".")
+            None
         } else {
             if has_point && self.mode == Decimal::Comma {
                 return bad(format!(
                     "expected a number with a decimal comma (--decimal comma), found '{s}'"
                 ));
             }
-            s.to_string()
+            Some(s)
+        };
+        // A decimal comma becomes a point in a buffer on the stack (a longer field, which is
+        // not a number a log writes, on the heap), so that no field allocates.
+        let mut buf = [0u8; 64];
+        let owned;
+        let text = match text {
+            Some(t) => t,
+            None if s.len() <= buf.len() => {
+                for (o, b) in buf.iter_mut().zip(s.bytes()) {
+                    *o = if b == b',' { b'.' } else { b };
+                }
+                std::str::from_utf8(&buf[..s.len()]).unwrap_or(s)
+            }
+            None => {
+                owned = s.replace(',', ".");
+                owned.as_str()
+            }
         };
         let v: f64 = text
             .parse()
