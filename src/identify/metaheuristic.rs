@@ -717,28 +717,20 @@ pub fn identify_search(
     }
     if let Some(r) = &registered {
         let t = r.transform(&out.x);
-        let e = |n: &str| {
+        let e = |slot: usize| {
             let p = set
                 .params
                 .iter()
-                .find(|p| p.name == n)
+                .find(|p| p.id == crate::robot::ParamId::Base(slot))
                 .expect("base parameter");
             chain0.elements[p.element].value
         };
-        let b0 = Frame::from_pose(
-            [e("base.x"), e("base.y"), e("base.z")],
-            [e("base.rx"), e("base.ry"), e("base.rz")],
-        );
+        let b0 = Frame::from_pose([e(0), e(1), e(2)], [e(3), e(4), e(5)]);
         let pose = t.compose(&b0).to_pose();
         for &i in &base_pos {
             let p = &set.params[i];
-            let slot = match p.name.as_str() {
-                "base.x" => 0,
-                "base.y" => 1,
-                "base.z" => 2,
-                "base.rx" => 3,
-                "base.ry" => 4,
-                _ => 5,
+            let crate::robot::ParamId::Base(slot) = p.id else {
+                continue;
             };
             let d = pose[slot] - chain0.elements[p.element].value;
             x[i] = if slot >= 3 { wrap(d) } else { d };

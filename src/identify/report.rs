@@ -145,8 +145,8 @@ impl ParameterEstimate {
             .iter()
             .enumerate()
             .map(|(i, p)| {
-                let nominal = robot.get_param(&p.name).expect("own parameter");
-                let value = calibrated.get_param(&p.name).expect("own parameter");
+                let nominal = robot.value(p.id).unwrap_or(f64::NAN);
+                let value = calibrated.value(p.id).unwrap_or(f64::NAN);
                 let std = inverse.map_or(f64::NAN, |c| (sigma2 * c[(i, i)]).max(0.0).sqrt());
                 ParameterEstimate {
                     name: p.name.clone(),

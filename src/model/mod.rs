@@ -417,6 +417,7 @@ impl ErrorModel {
                 quantity: t.quantity,
                 element: i,
                 group: ParamGroup::Term(t.joint),
+                id: crate::robot::ParamId::Term(i),
             })
             .collect()
     }

@@ -5,7 +5,7 @@
 //! table, or from the complete default set of [`default_names`].
 
 use crate::error::{Error, Location, Result};
-use crate::robot::{Convention, Param, ParamGroup, Robot};
+use crate::robot::{Convention, Param, ParamGroup, ParamId, Robot, RowField};
 use crate::units::Quantity;
 
 /// The free parameters of one identification, in the robot's chain order.
@@ -108,17 +108,14 @@ pub fn default_names(robot: &Robot) -> Vec<String> {
     params
         .iter()
         .filter(|p| match p.group {
-            ParamGroup::Joint(j) if robot.joints[j].convention == Convention::Dh => {
-                let n = j + 1;
-                if p.name == format!("beta{n}") {
-                    parallel[j]
-                } else if p.name == format!("d{n}") {
-                    // A prismatic joint's d carries the joint variable: keep its offset.
+            ParamGroup::Joint(j) if robot.joints[j].convention == Convention::Dh => match p.id {
+                ParamId::Row(_, RowField::Beta) => parallel[j],
+                // A prismatic joint's d carries the joint variable: keep its offset.
+                ParamId::Row(_, RowField::D) => {
                     !parallel[j] || robot.joints[j].kind == crate::robot::JointType::Prismatic
-                } else {
-                    true
                 }
-            }
+                _ => true,
+            },
             _ => true,
         })
         .map(|p| p.name.clone())

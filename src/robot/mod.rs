@@ -81,6 +81,41 @@ pub struct Param {
     pub element: usize,
     /// Which part of the robot it belongs to.
     pub group: ParamGroup,
+    /// The number of the robot file it is ([`Robot::value`], [`Robot::set_value`]).
+    pub id: ParamId,
+}
+
+/// Which number of a robot description a parameter is: a typed handle, resolved once from the
+/// parameter's name where a name enters ([`Robot::param_id`]: `--params`, the robot file, a
+/// record) and carried by every [`Param`] from then on, so that no code parses names back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ParamId {
+    /// `Robot::base[i]`: `x y z rx ry rz`.
+    Base(usize),
+    /// `Robot::tool[i]`: `x y z rx ry rz`.
+    Tool(usize),
+    /// A field of dh or mdh joint row `j` (0-based).
+    Row(usize, RowField),
+    /// Element `k` (0-based) of the chain of ets joint `j` (0-based).
+    Ets(usize, usize),
+    /// Coefficient `i` of a non-geometric error model ([`ParamGroup::Term`]): not a number of the
+    /// robot's joint rows, base or tool.
+    Term(usize),
+}
+
+/// A field of a dh or mdh joint row.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum RowField {
+    /// Link length `a`.
+    A,
+    /// Link offset `d`.
+    D,
+    /// Link twist `alpha`.
+    Alpha,
+    /// Joint zero offset `theta`.
+    Theta,
+    /// Hayati's `beta` (dh only).
+    Beta,
 }
 
 /// Where a parameter sits.
@@ -511,10 +546,11 @@ impl Robot {
         let Some(values) = record.calibration.and_then(|c| c.nominal) else {
             return Ok(());
         };
+        let params = self.compile().1;
         for (name, v) in &values {
             let what = format!("[calibration.nominal] {name}");
             ctx.finite(v, &what)?;
-            if self.get_param(name).is_none() {
+            if !params.iter().any(|p| &p.name == name) {
                 return Err(ctx.at(
                     v.span(),
                     format!(
@@ -532,12 +568,12 @@ impl Robot {
     /// [`Robot::nominal_from_record`] can rebuild the nominal robot without its file.
     pub fn nominal_record(nominal: &Robot, calibrated: &Robot) -> toml::Table {
         let mut t = toml::Table::new();
-        for name in nominal.param_names() {
-            let (Some(n), Some(c)) = (nominal.get_param(&name), calibrated.get_param(&name)) else {
+        for p in nominal.compile().1 {
+            let (Some(n), Some(c)) = (nominal.value(p.id), calibrated.value(p.id)) else {
                 continue;
             };
             if n != c {
-                t.insert(name, n.into());
+                t.insert(p.name, n.into());
             }
         }
         t
@@ -548,10 +584,14 @@ impl Robot {
     /// or one written by another tool). Validated when the file was read.
     pub fn nominal_from_record(&self) -> Option<Robot> {
         let record = self.calibration.as_ref()?.get("nominal")?.as_table()?;
+        let params = self.compile().1;
         let mut r = self.clone();
         for (name, v) in record {
             let value = v.as_float().or_else(|| v.as_integer().map(|i| i as f64))?;
-            r.set_param(name, value).ok()?;
+            let p = params.iter().find(|p| &p.name == name)?;
+            if !r.set_value(p.id, value) {
+                return None;
+            }
         }
         r.calibration = None;
         // The nominal robot has no fitted terms.
@@ -575,6 +615,7 @@ impl Robot {
                         joint: Option<usize>,
                         name: String,
                         group: ParamGroup,
+                        id: ParamId,
                         el: &mut Vec<Element>| {
             let q = op.quantity();
             params.push(Param {
@@ -582,6 +623,7 @@ impl Robot {
                 quantity: q,
                 element: el.len(),
                 group,
+                id,
             });
             el.push(Element {
                 op,
@@ -589,18 +631,18 @@ impl Robot {
                 joint,
             });
         };
-        let pose_elems = |pose: &[f64; 6]| {
-            [
-                (Op::Tx, pose[0], "x"),
-                (Op::Ty, pose[1], "y"),
-                (Op::Tz, pose[2], "z"),
-                (Op::Rz, pose[5], "rz"),
-                (Op::Ry, pose[4], "ry"),
-                (Op::Rx, pose[3], "rx"),
-            ]
-        };
-        for (op, v, n) in pose_elems(&self.base) {
-            push(op, v, None, format!("base.{n}"), ParamGroup::Base, &mut el);
+        // (op, index into the pose array, name), in chain order.
+        const POSE: [(Op, usize, &str); 6] = [
+            (Op::Tx, 0, "x"),
+            (Op::Ty, 1, "y"),
+            (Op::Tz, 2, "z"),
+            (Op::Rz, 5, "rz"),
+            (Op::Ry, 4, "ry"),
+            (Op::Rx, 3, "rx"),
+        ];
+        for (op, i, n) in POSE {
+            let (g, id) = (ParamGroup::Base, ParamId::Base(i));
+            push(op, self.base[i], None, format!("base.{n}"), g, id, &mut el);
         }
         for (i, j) in self.joints.iter().enumerate() {
             let n = i + 1;
@@ -611,19 +653,73 @@ impl Robot {
             } else {
                 (None, Some(i))
             };
+            let row = |f: RowField| ParamId::Row(i, f);
             match j.convention {
                 Convention::Dh => {
-                    push(Op::Rz, j.theta, jr, format!("theta{n}"), g, &mut el);
-                    push(Op::Tz, j.d, jp, format!("d{n}"), g, &mut el);
-                    push(Op::Tx, j.a, None, format!("a{n}"), g, &mut el);
-                    push(Op::Rx, j.alpha, None, format!("alpha{n}"), g, &mut el);
-                    push(Op::Ry, j.beta, None, format!("beta{n}"), g, &mut el);
+                    let theta = row(RowField::Theta);
+                    push(Op::Rz, j.theta, jr, format!("theta{n}"), g, theta, &mut el);
+                    push(
+                        Op::Tz,
+                        j.d,
+                        jp,
+                        format!("d{n}"),
+                        g,
+                        row(RowField::D),
+                        &mut el,
+                    );
+                    push(
+                        Op::Tx,
+                        j.a,
+                        None,
+                        format!("a{n}"),
+                        g,
+                        row(RowField::A),
+                        &mut el,
+                    );
+                    let alpha = row(RowField::Alpha);
+                    push(
+                        Op::Rx,
+                        j.alpha,
+                        None,
+                        format!("alpha{n}"),
+                        g,
+                        alpha,
+                        &mut el,
+                    );
+                    let beta = row(RowField::Beta);
+                    push(Op::Ry, j.beta, None, format!("beta{n}"), g, beta, &mut el);
                 }
                 Convention::Mdh => {
-                    push(Op::Rx, j.alpha, None, format!("alpha{n}"), g, &mut el);
-                    push(Op::Tx, j.a, None, format!("a{n}"), g, &mut el);
-                    push(Op::Rz, j.theta, jr, format!("theta{n}"), g, &mut el);
-                    push(Op::Tz, j.d, jp, format!("d{n}"), g, &mut el);
+                    let alpha = row(RowField::Alpha);
+                    push(
+                        Op::Rx,
+                        j.alpha,
+                        None,
+                        format!("alpha{n}"),
+                        g,
+                        alpha,
+                        &mut el,
+                    );
+                    push(
+                        Op::Tx,
+                        j.a,
+                        None,
+                        format!("a{n}"),
+                        g,
+                        row(RowField::A),
+                        &mut el,
+                    );
+                    let theta = row(RowField::Theta);
+                    push(Op::Rz, j.theta, jr, format!("theta{n}"), g, theta, &mut el);
+                    push(
+                        Op::Tz,
+                        j.d,
+                        jp,
+                        format!("d{n}"),
+                        g,
+                        row(RowField::D),
+                        &mut el,
+                    );
                 }
                 Convention::Ets => {
                     for (k, e) in j.chain.iter().enumerate() {
@@ -633,14 +729,16 @@ impl Robot {
                             e.joint.then_some(i),
                             format!("link{n}.e{}", k + 1),
                             g,
+                            ParamId::Ets(i, k),
                             &mut el,
                         );
                     }
                 }
             }
         }
-        for (op, v, n) in pose_elems(&self.tool) {
-            push(op, v, None, format!("tool.{n}"), ParamGroup::Tool, &mut el);
+        for (op, i, n) in POSE {
+            let (g, id) = (ParamGroup::Tool, ParamId::Tool(i));
+            push(op, self.tool[i], None, format!("tool.{n}"), g, id, &mut el);
         }
         (Chain::new(el), params)
     }
@@ -655,67 +753,107 @@ impl Robot {
         self.compile().1.into_iter().map(|p| p.name).collect()
     }
 
-    /// Read a parameter's value in file units.
-    pub fn get_param(&self, name: &str) -> Option<f64> {
-        let mut r = self.clone();
-        r.param_slot(name).map(|s| *s)
+    /// The typed handle of the parameter named `name` (as [`Robot::compile`] names it), `None`
+    /// when this robot has no such parameter. For names that come from a user or a file; code
+    /// holding a [`Param`] uses its `id`.
+    pub fn param_id(&self, name: &str) -> Option<ParamId> {
+        self.compile()
+            .1
+            .into_iter()
+            .find(|p| p.name == name)
+            .map(|p| p.id)
     }
 
-    /// Mutable access to a parameter's value (file units) by name.
-    fn param_slot(&mut self, name: &str) -> Option<&mut f64> {
-        let pose_index = |n: &str| match n {
-            "x" => Some(0),
-            "y" => Some(1),
-            "z" => Some(2),
-            "rx" => Some(3),
-            "ry" => Some(4),
-            "rz" => Some(5),
-            _ => None,
-        };
-        if let Some(n) = name.strip_prefix("base.") {
-            return pose_index(n).map(move |i| &mut self.base[i]);
-        }
-        if let Some(n) = name.strip_prefix("tool.") {
-            return pose_index(n).map(move |i| &mut self.tool[i]);
-        }
-        if let Some(rest) = name.strip_prefix("link") {
-            let (j, e) = rest.split_once(".e")?;
-            let j: usize = j.parse().ok()?;
-            let e: usize = e.parse().ok()?;
-            let joint = self.joints.get_mut(j.checked_sub(1)?)?;
-            if joint.convention != Convention::Ets {
-                return None;
+    /// The error for a parameter name this robot does not have, with the naming hint.
+    fn unknown_param(&self, name: &str) -> Error {
+        Error::input(
+            Location::file(&self.path),
+            format!(
+                "unknown parameter '{name}'; {}",
+                crate::params::naming_hint(self)
+            ),
+        )
+    }
+
+    /// A parameter's value in file units; `None` for an error-model coefficient
+    /// ([`ParamId::Term`]) and for a handle of a differently built robot.
+    pub fn value(&self, id: ParamId) -> Option<f64> {
+        match id {
+            ParamId::Base(i) => self.base.get(i).copied(),
+            ParamId::Tool(i) => self.tool.get(i).copied(),
+            ParamId::Row(j, f) => {
+                let row = self.joints.get(j)?;
+                match (row.convention, f) {
+                    (Convention::Ets, _) => None,
+                    (_, RowField::A) => Some(row.a),
+                    (_, RowField::D) => Some(row.d),
+                    (_, RowField::Alpha) => Some(row.alpha),
+                    (_, RowField::Theta) => Some(row.theta),
+                    (Convention::Dh, RowField::Beta) => Some(row.beta),
+                    (Convention::Mdh, RowField::Beta) => None,
+                }
             }
-            return joint.chain.get_mut(e.checked_sub(1)?).map(|x| &mut x.value);
-        }
-        let split = name.find(|c: char| c.is_ascii_digit())?;
-        let (field, num) = name.split_at(split);
-        let j: usize = num.parse().ok()?;
-        let joint = self.joints.get_mut(j.checked_sub(1)?)?;
-        match (joint.convention, field) {
-            (Convention::Ets, _) => None,
-            (_, "a") => Some(&mut joint.a),
-            (_, "d") => Some(&mut joint.d),
-            (_, "alpha") => Some(&mut joint.alpha),
-            (_, "theta") => Some(&mut joint.theta),
-            (Convention::Dh, "beta") => Some(&mut joint.beta),
-            _ => None,
+            ParamId::Ets(j, k) => {
+                let row = self.joints.get(j)?;
+                (row.convention == Convention::Ets)
+                    .then(|| row.chain.get(k).map(|e| e.value))
+                    .flatten()
+            }
+            ParamId::Term(_) => None,
         }
     }
 
-    /// Set a parameter's value in file units. Errors if the name does not exist.
-    pub fn set_param(&mut self, name: &str, value: f64) -> Result<()> {
-        let hint = crate::params::naming_hint(self);
-        let path = self.path.clone();
-        match self.param_slot(name) {
+    /// Mutable access to a parameter's value (file units); `None` as for [`Robot::value`].
+    fn slot_mut(&mut self, id: ParamId) -> Option<&mut f64> {
+        match id {
+            ParamId::Base(i) => self.base.get_mut(i),
+            ParamId::Tool(i) => self.tool.get_mut(i),
+            ParamId::Row(j, f) => {
+                let row = self.joints.get_mut(j)?;
+                match (row.convention, f) {
+                    (Convention::Ets, _) => None,
+                    (_, RowField::A) => Some(&mut row.a),
+                    (_, RowField::D) => Some(&mut row.d),
+                    (_, RowField::Alpha) => Some(&mut row.alpha),
+                    (_, RowField::Theta) => Some(&mut row.theta),
+                    (Convention::Dh, RowField::Beta) => Some(&mut row.beta),
+                    (Convention::Mdh, RowField::Beta) => None,
+                }
+            }
+            ParamId::Ets(j, k) => {
+                let row = self.joints.get_mut(j)?;
+                if row.convention != Convention::Ets {
+                    return None;
+                }
+                row.chain.get_mut(k).map(|e| &mut e.value)
+            }
+            ParamId::Term(_) => None,
+        }
+    }
+
+    /// Set a parameter's value in file units; `false` (nothing changed) where [`Robot::value`]
+    /// is `None`.
+    pub fn set_value(&mut self, id: ParamId, value: f64) -> bool {
+        match self.slot_mut(id) {
             Some(s) => {
                 *s = value;
-                Ok(())
+                true
             }
-            None => Err(Error::input(
-                Location::file(path),
-                format!("unknown parameter '{name}'; {hint}"),
-            )),
+            None => false,
+        }
+    }
+
+    /// Read a parameter's value in file units by name (a name from a user or a file).
+    pub fn get_param(&self, name: &str) -> Option<f64> {
+        self.param_id(name).and_then(|id| self.value(id))
+    }
+
+    /// Set a parameter's value in file units by name (a name from a user or a file). Errors if
+    /// the name does not exist.
+    pub fn set_param(&mut self, name: &str, value: f64) -> Result<()> {
+        match self.param_id(name) {
+            Some(id) if self.set_value(id, value) => Ok(()),
+            _ => Err(self.unknown_param(name)),
         }
     }
 
@@ -724,18 +862,16 @@ impl Robot {
         &self,
         errors: impl IntoIterator<Item = (&'a str, f64)>,
     ) -> Result<Robot> {
+        let params = self.compile().1;
         let mut r = self.clone();
         for (name, e) in errors {
-            let v = r.get_param(name).ok_or_else(|| {
-                Error::input(
-                    Location::file(&self.path),
-                    format!(
-                        "unknown parameter '{name}'; {}",
-                        crate::params::naming_hint(self)
-                    ),
-                )
-            })?;
-            r.set_param(name, v + e)?;
+            let id = params
+                .iter()
+                .find(|p| p.name == name)
+                .map(|p| p.id)
+                .ok_or_else(|| self.unknown_param(name))?;
+            let v = r.value(id).ok_or_else(|| self.unknown_param(name))?;
+            r.set_value(id, v + e);
         }
         Ok(r)
     }
@@ -748,8 +884,7 @@ impl Robot {
         for p in &params {
             let new = chain.elements[p.element].value;
             if new != own.elements[p.element].value {
-                let v = self.units.to_file(p.quantity, new);
-                r.set_param(&p.name, v).expect("parameter of own chain");
+                r.set_value(p.id, self.units.to_file(p.quantity, new));
             }
         }
         r

@@ -56,6 +56,46 @@ fn reads_every_convention() {
     assert_eq!(r.get_param("link4.e2"), Some(0.25));
     assert_eq!(r.get_param("beta2"), Some(0.01));
     assert_eq!(r.get_param("base.rz"), Some(0.3));
+    assert_eq!(r.param_id("theta3"), Some(ParamId::Row(2, RowField::Theta)));
+    assert_eq!(r.param_id("link4.e2"), Some(ParamId::Ets(3, 1)));
+    assert_eq!(r.param_id("tool.rx"), Some(ParamId::Tool(3)));
+    for bad in ["beta3", "a4", "link3.e1", "theta03", "base.w", "q1.c1", ""] {
+        assert_eq!(r.param_id(bad), None, "{bad}");
+        assert!(r.get_param(bad).is_none(), "{bad}");
+        let mut m = r.clone();
+        let e = m.set_param(bad, 1.0).unwrap_err().to_string();
+        assert!(
+            e.contains("unknown parameter") && e.contains("kincal robot show"),
+            "{e}"
+        );
+        assert_eq!(m, r);
+    }
+    assert!(!r.clone().set_value(ParamId::Term(0), 1.0));
+    assert!(!r.clone().set_value(ParamId::Row(3, RowField::A), 1.0));
+    assert!(!r.clone().set_value(ParamId::Row(2, RowField::Beta), 1.0));
+    assert!(!r.clone().set_value(ParamId::Base(6), 1.0));
+    // Every compiled parameter's handle resolves from its name, reads the file's number, and
+    // setting it moves exactly its own chain element.
+    let (chain0, params) = r.compile();
+    for p in &params {
+        assert_eq!(r.param_id(&p.name), Some(p.id), "{}", p.name);
+        let v = r.value(p.id).unwrap();
+        assert_eq!(
+            chain0.elements[p.element].value,
+            r.units.to_internal(p.quantity, v)
+        );
+        let mut m = r.clone();
+        assert!(m.set_value(p.id, v + 1.0));
+        let c = m.chain();
+        for (k, (a, b)) in chain0.elements.iter().zip(&c.elements).enumerate() {
+            assert_eq!(
+                a.value != b.value,
+                k == p.element,
+                "{} moves element {k}",
+                p.name
+            );
+        }
+    }
     let (chain, params) = r.compile();
     assert_eq!(chain.joints, 5);
     assert_eq!(params.len(), 6 + 5 + 5 + 4 + 3 + 5 + 6);
@@ -313,13 +353,13 @@ mod jacobian_of_named_parameters {
             let mut tw = vec![Twist::default(); which.len()];
             chain.fk_jacobian(&q, &which, &mut tw);
             for (k, p) in params.iter().enumerate() {
-                let v = robot.get_param(&p.name).unwrap();
+                let v = robot.value(p.id).unwrap();
                 // Step of 1e-4 mm or 1e-6 rad, in file units.
                 let h = robot.units.to_file(p.quantity, if p.quantity == crate::units::Quantity::Length { 1e-4 } else { 1e-6 });
                 let mut rp = robot.clone();
-                rp.set_param(&p.name, v + h).unwrap();
+                prop_assert!(rp.set_value(p.id, v + h));
                 let mut rm = robot.clone();
-                rm.set_param(&p.name, v - h).unwrap();
+                prop_assert!(rm.set_value(p.id, v - h));
                 let (fp, fm) = (rp.chain().fk(&q), rm.chain().fk(&q));
                 let step = robot.units.to_internal(p.quantity, 2.0 * h);
                 let dp = (fp.p - fm.p) / step;

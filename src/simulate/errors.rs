@@ -51,7 +51,7 @@ pub fn random_errors<R: Rng>(
             let e = if s > 0.0 { rng.gen_range(-s..=s) } else { 0.0 };
             ParamError {
                 name: p.name.clone(),
-                nominal: robot.get_param(&p.name),
+                nominal: robot.value(p.id),
                 error: e,
                 std: None,
             }
