@@ -189,12 +189,6 @@ pub fn run(a: CompensateArgs) -> Result<()> {
             RedefinitionArg::Linear => Redefinition::Linear,
         }),
     };
-    if matches!(method, Method::Pose(_)) && crate::model::record::kinematics(&cal).model.is_some() {
-        return Err(Error::Usage(format!(
-            "--method pose sends poses through the controller's geometric model, and '{}' carries non-geometric terms (joint maps, compliance) that pose redefinition does not yet invert; use --method joint",
-            a.robot.display()
-        )));
-    }
     if nominal.is_none() && matches!(method, Method::Pose(_)) {
         return Err(Error::Usage(
             format!(
@@ -282,7 +276,7 @@ pub fn run(a: CompensateArgs) -> Result<()> {
             path: name.clone(),
             source: e,
         })?;
-        return finish(&a, summary, out);
+        return finish(&a, summary, out, comp.range_warnings(&cal, &source));
     }
     let reader: Box<dyn std::io::Read> = match &input {
         Input::Path(p) => Box::new(crate::io::csvlog::open_file(p)?),
@@ -302,7 +296,7 @@ pub fn run(a: CompensateArgs) -> Result<()> {
         let summary = targets.run(&cal, &mut comp, &mut csv, &name)?;
         let text = crate::compensate::urscript::from_csv(&csv, &cal, s, &name)?;
         out.write_str(&text)?;
-        return finish(&a, summary, out);
+        return finish(&a, summary, out, comp.range_warnings(&cal, &source));
     }
     // Standard output cannot be taken back: hold the first HOLD_BACK bytes, so that bad input in
     // any but a very long stream leaves standard output empty.
@@ -316,7 +310,7 @@ pub fn run(a: CompensateArgs) -> Result<()> {
         path: name.clone(),
         source: e,
     })?;
-    finish(&a, summary, out)
+    finish(&a, summary, out, comp.range_warnings(&cal, &source))
 }
 
 /// Whether any log-format flag was given.
@@ -331,7 +325,15 @@ fn log_format_given(l: &super::logargs::LogArgs) -> bool {
 }
 
 /// The summary on stderr, `--strict`, and the output committed.
-fn finish(a: &CompensateArgs, summary: stream::Summary, out: Output) -> Result<()> {
+fn finish(
+    a: &CompensateArgs,
+    summary: stream::Summary,
+    out: Output,
+    range_warnings: Vec<String>,
+) -> Result<()> {
+    for w in &range_warnings {
+        crate::io::diag::warn(w);
+    }
     crate::io::diag::note(&format!("kincal: {}", summary.render()));
     if a.strict && summary.any_problem() {
         return Err(Error::Failed(format!(

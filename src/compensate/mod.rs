@@ -131,6 +131,9 @@ const JUMP_LENGTH: f64 = 100.0;
 /// inverse kinematics (a redundant arm needs a few; a 6-axis arm closes in the first).
 const FIXED_POINT_PASSES: usize = 50;
 
+/// Passes of the link-tilt loop of [`Compensator::solve_with_model`] at most.
+const TILT_PASSES: usize = 20;
+
 /// Number of deterministic starts of the first-row search.
 const MULTI_STARTS: usize = 64;
 
@@ -165,6 +168,12 @@ pub struct Compensator {
     /// The calibrated robot's non-geometric terms: its chain is solved for the effective joints,
     /// which are then turned into commands ([`crate::model::ErrorModel::commanded`]).
     model: Option<crate::model::ErrorModel>,
+    /// The calibrated chain, unfolded: where the error model's link tilts are turned in.
+    cal_chain: crate::kinematics::Chain,
+    /// Rows compensated so far, and per joint (0-based) how many commands lay outside the range
+    /// its error maps were fitted on: (count, first row 0-based, range).
+    rows: usize,
+    outside: std::collections::BTreeMap<usize, (usize, usize, [f64; 2])>,
 }
 
 /// The base transform of a robot (internal units).
@@ -264,7 +273,92 @@ impl Compensator {
             qtmp: vec![0.0; n],
             searched: false,
             model: crate::model::record::kinematics(cal).model,
+            cal_chain: cal.chain(),
+            rows: 0,
+            outside: std::collections::BTreeMap::new(),
         }
+    }
+
+    /// Where the calibrated robot's tool arrives at commanded joints `q`: its chain, with its
+    /// error model (maps, compliance, link tilts) when it has one.
+    fn cal_fk(&self, q: &[f64]) -> Frame {
+        match &self.model {
+            Some(m) => m.fk(&self.cal_chain, q),
+            None => self.cal.fk(q),
+        }
+    }
+
+    /// The remaining error of the calibrated robot (with its error model) at commands `q`.
+    fn cal_reach(&self, target: &Frame, q: &[f64]) -> Reached {
+        let (dp, dr) = kin::pose_error(&self.cal_fk(q), target);
+        Reached {
+            position: dp.norm(),
+            rotation: dr.norm(),
+            iterations: 0,
+            orientation_limited: false,
+        }
+    }
+
+    /// The commands that bring the calibrated robot, error model included, to `target`, from
+    /// the start in `q`: the calibrated chain's inverse kinematics gives the effective joints
+    /// `q_eff`, and the commands are the fixed point `q_cmd = q_eff - dq(q_cmd)`
+    /// ([`crate::model::ErrorModel::commanded`]). With link tilts, the tilts at `q_cmd` are turned
+    /// into the chain and both solved again until `q_cmd` settles (the tilts change by
+    /// microradians with the commands, so two or three passes). Returns the solve's remaining
+    /// error, replaced by where the commands really arrive, and whether the inverse converged.
+    fn solve_with_model(&mut self, target: &Frame, q: &mut [f64]) -> (Reached, bool) {
+        let mut r = self.track(false, target, q);
+        let Some(m) = self.model.take() else {
+            return (r, true);
+        };
+        let mut converged = m.commanded(q);
+        if !m.tilts.is_empty() && reached(&r) {
+            let mut qe = vec![0.0; q.len()];
+            converged = false;
+            for _ in 0..TILT_PASSES {
+                let tilted = m.tilted_chain(&self.cal_chain, q);
+                let Some(folded) = Folded::new(&tilted) else {
+                    break;
+                };
+                // Effective joints of the tilted chain, from those the commands stand for.
+                qe.copy_from_slice(&m.effective(q));
+                let rs = self.solver.solve(&folded, target, &mut qe, &self.settings);
+                let before = q.to_vec();
+                q.copy_from_slice(&qe);
+                let ok = m.commanded(q) && reached(&rs);
+                let step = q
+                    .iter()
+                    .zip(&before)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                if ok && step <= 1e-12 {
+                    converged = true;
+                    break;
+                }
+            }
+        }
+        self.model = Some(m);
+        let arrived = self.cal_reach(target, q);
+        r.position = arrived.position;
+        r.rotation = arrived.rotation;
+        (r, converged)
+    }
+
+    /// Count a row's commands `q` against the fitted ranges of the error maps.
+    fn note_ranges(&mut self, q: &[f64]) {
+        let row = self.rows;
+        self.rows += 1;
+        let Some(m) = &self.model else { return };
+        for (j, r) in m.outside(q) {
+            self.outside.entry(j).or_insert((0, row, r)).0 += 1;
+        }
+    }
+
+    /// Warnings for the commands that lay outside the joint ranges the calibrated robot's error
+    /// maps were fitted on (where the maps are left out: geometry, compliance and tilts stay),
+    /// one per joint, naming the range, the count and the first row (1-based, of `source`).
+    pub fn range_warnings(&self, robot: &Robot, source: &str) -> Vec<String> {
+        crate::model::record::range_warning_lines(robot, &self.outside, source)
     }
 
     /// The method in use.
@@ -531,18 +625,16 @@ impl Compensator {
         let mut out = match self.method {
             Method::Joint => {
                 self.start_for(start, &target_nom, &mut q);
-                let mut r = self.track(false, &target, &mut q);
+                let (r, converged) = if self.model.is_some() {
+                    // The joints the calibrated chain needs, turned into the commands the error
+                    // model turns into them; the residual is where the commands really arrive.
+                    self.solve_with_model(&target, &mut q)
+                } else {
+                    (self.track(false, &target, &mut q), true)
+                };
                 let mut status = self.verdict(&r, &mut q);
-                if let Some(m) = &self.model {
-                    // q holds the joints the calibrated chain needs; command those that the
-                    // error model turns into them, and report where they really arrive.
-                    let converged = m.commanded(&mut q);
-                    let arrived = reach_of(&self.cal, &target, &m.effective(&q));
-                    r.position = arrived.position;
-                    r.rotation = arrived.rotation;
-                    if status == Status::Ok && !(converged && reached(&r)) {
-                        status = Status::Unreachable;
-                    }
+                if status == Status::Ok && !converged {
+                    status = Status::Unreachable;
                 }
                 Outcome {
                     status,
@@ -574,7 +666,7 @@ impl Compensator {
                     Redefinition::Linear => {
                         // Motta Eq. (7): the pose error the calibrated model predicts at qd, in
                         // the tool frame, undone in the paper's element order.
-                        let actual = self.cal.fk(&qd);
+                        let actual = self.cal_fk(&qd);
                         let e = target.inverse().compose(&actual);
                         let ph = rpy_from_matrix(&e.r);
                         let mut c = target_nom;
@@ -588,8 +680,12 @@ impl Compensator {
                     }
                     Redefinition::Exact => {
                         q.copy_from_slice(&qd);
-                        let r = self.track(false, &target, &mut q);
-                        failed |= !reached(&r);
+                        let (r, converged) = if self.model.is_some() {
+                            self.solve_with_model(&target, &mut q)
+                        } else {
+                            (self.track(false, &target, &mut q), true)
+                        };
+                        failed |= !reached(&r) || !converged;
                         if r.orientation_limited {
                             least_rotation = r.rotation;
                         }
@@ -601,7 +697,7 @@ impl Compensator {
                 let mut command = command;
                 q.copy_from_slice(&qd);
                 let mut rc = self.track(true, &command, &mut q);
-                let mut r = reach_of(&self.cal, &target, &q);
+                let mut r = self.cal_reach(&target, &q);
                 if form == Redefinition::Exact && !failed {
                     // A redundant arm's controller need not return q* for FK_nominal(q*): iterate
                     // the fixed point of Eq. (7) through the controller's own inverse
@@ -615,11 +711,11 @@ impl Compensator {
                         if !reached(&rc) || closes(&r) {
                             break;
                         }
-                        let actual = self.cal.fk(&q);
+                        let actual = self.cal_fk(&q);
                         command = command.compose(&actual.inverse().compose(&target));
                         q.copy_from_slice(&qd);
                         rc = self.track(true, &command, &mut q);
-                        r = reach_of(&self.cal, &target, &q);
+                        r = self.cal_reach(&target, &q);
                     }
                     failed |= !closes(&r);
                 }
@@ -640,6 +736,7 @@ impl Compensator {
             }
         };
         out.searched = self.searched;
+        self.note_ranges(&q);
         if out.status == Status::Ok {
             match &mut self.prev {
                 Some(p) => p.copy_from_slice(&q),

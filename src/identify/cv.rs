@@ -101,7 +101,7 @@ impl FittedModel for FittedChain {
     }
     fn tool_frame(&self, q: &[f64]) -> Frame {
         match &self.model {
-            Some(m) => self.chain.fk(&m.effective(q)),
+            Some(m) => m.fk(&self.chain, q),
             None => self.chain.fk(q),
         }
     }

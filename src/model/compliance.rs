@@ -76,9 +76,30 @@ impl GravityChain {
     /// Masses anchored before joint `j`'s row do not load it and are skipped.
     pub fn torque(&self, pose: &Pose, j: usize, masses: &[Mass]) -> f64 {
         let k = self.chain.joint_elements[j];
-        let e = &self.chain.elements[k];
+        let axis = self.chain.elements[k].op.axis();
+        if self.revolute[j] {
+            self.moment(pose, j, masses, axis)
+        } else {
+            let f = self.before(pose, k);
+            let axis = f.r.column(axis).into_owned();
+            masses
+                .iter()
+                .filter(|m| !matches!(m.anchor, Anchor::Link(l) if l < j))
+                .fold(0.0, |tau, m| {
+                    tau + axis.dot(&(self.gravity * (G0 * m.mass)))
+                })
+        }
+    }
+
+    /// The gravity moment (N m) of the masses listed about axis `axis` (0 = x, 1 = y, 2 = z) of
+    /// joint `j`'s frame (the frame before the joint's element), through its origin `o_j`:
+    /// `u_a . sum (p - o_j) x m g_0 g`. About the joint's own axis this is the torque compliance
+    /// uses; about the other two it is the bending moment a link tilt is proportional to. Masses
+    /// anchored before joint `j`'s row are skipped.
+    pub fn moment(&self, pose: &Pose, j: usize, masses: &[Mass], axis: usize) -> f64 {
+        let k = self.chain.joint_elements[j];
         let f = self.before(pose, k);
-        let axis = f.r.column(e.op.axis()).into_owned();
+        let axis = f.r.column(axis).into_owned();
         let origin = f.p;
         let mut tau = 0.0;
         for m in masses {
@@ -89,11 +110,7 @@ impl GravityChain {
             };
             let p = frame.transform_point(&m.offset);
             let force = self.gravity * (G0 * m.mass);
-            tau += if self.revolute[j] {
-                axis.dot(&(p - origin).cross(&force)) / 1000.0
-            } else {
-                axis.dot(&force)
-            };
+            tau += axis.dot(&(p - origin).cross(&force)) / 1000.0;
         }
         tau
     }

@@ -12,7 +12,7 @@
 //!   of the links it carries and at the tool point ([`compliance`], names `c2.m3`, `c2.tool`).
 //!
 //! Maps hold only over the joint ranges they were fitted on: outside them they contribute zero
-//! (the geometry and compliance stay) and [`ErrorModel::outside`] names the joint.
+//! (the geometry, compliance and tilts stay) and [`ErrorModel::outside`] names the joint.
 
 pub mod compliance;
 pub mod problem;
@@ -24,7 +24,7 @@ pub use problem::ModelProblem;
 pub use spec::{ModelSpec, TermSpec};
 
 use crate::error::{Error, Result};
-use crate::kinematics::{Chain, Frame, Twist};
+use crate::kinematics::{Chain, Frame, Op, Twist};
 use crate::robot::{JointType, Param, ParamGroup, Robot};
 use crate::units::Quantity;
 use compliance::{Anchor, GravityChain, Mass};
@@ -46,6 +46,15 @@ pub enum Basis {
     },
     /// Gravity torque of the masses of each coefficient.
     Compliance {
+        /// For each coefficient, the masses whose torque it multiplies.
+        masses: Vec<Vec<Mass>>,
+    },
+    /// A link tilt: the gravity torque of the masses about axis `axis` of the joint's frame
+    /// (the frame before the joint's element), turning everything from that frame on about the
+    /// same axis.
+    Tilt {
+        /// The axis of the joint's frame (0 = x, 1 = y, 2 = z), one the joint does not move about.
+        axis: usize,
         /// For each coefficient, the masses whose torque it multiplies.
         masses: Vec<Vec<Mass>>,
     },
@@ -78,6 +87,9 @@ pub struct Term {
     /// True for joint-angle maps (harmonics, splines): regularised towards zero and valid only
     /// over the fitted range.
     pub map: bool,
+    /// For a link tilt, the axis (0 = x, 1 = y, 2 = z) of the joint's frame it turns about; the
+    /// coefficient then turns the link instead of correcting the joint variable.
+    pub tilt: Option<usize>,
 }
 
 /// The terms of a robot beyond its chain, with their coefficients (internal units: rad or mm per
@@ -96,6 +108,8 @@ pub struct ErrorModel {
     pub gravity: GravityChain,
     /// Joint ranges the maps were fitted on (rad or mm), per joint.
     pub ranges: Vec<[f64; 2]>,
+    /// The link tilts the model has: `(joint, axis of the joint's frame)`, in chain order.
+    pub tilts: Vec<(usize, usize)>,
 }
 
 /// How far (rad or mm) outside its fitted range a joint value still counts as inside: a range's
@@ -166,6 +180,57 @@ fn joints_of(spec_joints: &Option<Vec<usize>>, robot: &Robot, maps: bool) -> Res
     }
 }
 
+/// The masses each compliance or tilt coefficient of joint `j` multiplies, and the suffix of its
+/// name: with known masses (`mass`, `com`, `[model.payload]`) ONE list of every mass the joint
+/// carries (links `j..` and the payload) and no suffix; otherwise one lumped unit mass per link
+/// origin from `j` on (`.m3`) and one at the tool point (`.tool`).
+fn mass_lists(robot: &Robot, j: usize) -> (Vec<Vec<Mass>>, Vec<String>) {
+    let n = robot.dof();
+    if let Some(rec) = robot.model.as_ref().filter(|m| m.has_masses()) {
+        let len = |c: [f64; 3]| {
+            Vector3::new(
+                robot.units.len_in(c[0]),
+                robot.units.len_in(c[1]),
+                robot.units.len_in(c[2]),
+            )
+        };
+        let mut list: Vec<Mass> = (j..n)
+            .filter_map(|k| {
+                rec.masses.get(k).copied().flatten().map(|(m, c)| Mass {
+                    anchor: Anchor::Link(k),
+                    offset: len(c),
+                    mass: m,
+                })
+            })
+            .collect();
+        if let Some((m, c)) = rec.payload {
+            list.push(Mass {
+                anchor: Anchor::Tool,
+                offset: len(c),
+                mass: m,
+            });
+        }
+        return (vec![list], vec![String::new()]);
+    }
+    let mut masses = Vec::new();
+    let mut names = Vec::new();
+    for k in j..n {
+        masses.push(vec![Mass {
+            anchor: Anchor::Link(k),
+            offset: Vector3::zeros(),
+            mass: 1.0,
+        }]);
+        names.push(format!(".m{}", k + 1));
+    }
+    masses.push(vec![Mass {
+        anchor: Anchor::Tool,
+        offset: Vector3::zeros(),
+        mass: 1.0,
+    }]);
+    names.push(".tool".to_string());
+    (masses, names)
+}
+
 impl ErrorModel {
     /// Build the terms of `spec` on `robot` (its nominal geometry gives the compliance torques),
     /// with maps covering the joint `ranges` (internal units, one per joint) and coefficients zero.
@@ -183,82 +248,61 @@ impl ErrorModel {
             JointType::Revolute => Quantity::Angle,
             JointType::Prismatic => Quantity::Length,
         };
-        let mut push = |joint: usize,
-                        basis: Basis,
-                        names: Vec<String>,
-                        map: bool,
-                        families: &mut Vec<Family>| {
-            let first = terms.len();
-            let count = names.len();
-            for name in names {
-                terms.push(Term {
-                    name,
+        let mut push =
+            |joint: usize, basis: Basis, names: Vec<String>, families: &mut Vec<Family>| {
+                let first = terms.len();
+                let count = names.len();
+                let map = matches!(basis, Basis::Harmonics { .. } | Basis::Spline { .. });
+                let tilt = match basis {
+                    Basis::Tilt { axis, .. } => Some(axis),
+                    _ => None,
+                };
+                for name in names {
+                    terms.push(Term {
+                        name,
+                        joint,
+                        // A tilt turns a link: an angle per N m whatever the joint.
+                        quantity: if tilt.is_some() {
+                            Quantity::Angle
+                        } else {
+                            quantity(joint)
+                        },
+                        map,
+                        tilt,
+                    });
+                }
+                families.push(Family {
                     joint,
-                    quantity: quantity(joint),
-                    map,
+                    basis,
+                    first,
+                    count,
+                    range: map.then(|| ranges[joint]),
                 });
-            }
-            families.push(Family {
-                joint,
-                basis,
-                first,
-                count,
-                range: map.then(|| ranges[joint]),
-            });
-        };
+            };
         for t in &spec.terms {
             match t {
                 TermSpec::Compliance { joints } => {
-                    let n = robot.dof();
-                    let known = robot.model.as_ref().filter(|m| m.has_masses());
                     for j in joints_of(joints, robot, false)? {
-                        if let Some(rec) = known {
-                            // Known masses: one compliance per joint, the torque of every mass
-                            // it carries (links j.. and the payload).
-                            let len = |c: [f64; 3]| {
-                                Vector3::new(
-                                    robot.units.len_in(c[0]),
-                                    robot.units.len_in(c[1]),
-                                    robot.units.len_in(c[2]),
-                                )
-                            };
-                            let mut list: Vec<Mass> = (j..n)
-                                .filter_map(|k| {
-                                    rec.masses.get(k).copied().flatten().map(|(m, c)| Mass {
-                                        anchor: Anchor::Link(k),
-                                        offset: len(c),
-                                        mass: m,
-                                    })
-                                })
+                        let (masses, suffixes) = mass_lists(robot, j);
+                        let names = suffixes.iter().map(|s| format!("c{}{s}", j + 1)).collect();
+                        push(j, Basis::Compliance { masses }, names, &mut families);
+                    }
+                }
+                TermSpec::Tilt { joints } => {
+                    for j in joints_of(joints, robot, false)? {
+                        let own = gravity.chain.elements[gravity.chain.joint_elements[j]]
+                            .op
+                            .axis();
+                        for axis in (0..3).filter(|&a| a != own) {
+                            let (masses, suffixes) = mass_lists(robot, j);
+                            let letter = ["x", "y", "z"][axis];
+                            let names = suffixes
+                                .iter()
+                                .map(|s| format!("t{}{letter}{s}", j + 1))
                                 .collect();
-                            if let Some((m, c)) = rec.payload {
-                                list.push(Mass {
-                                    anchor: Anchor::Tool,
-                                    offset: len(c),
-                                    mass: m,
-                                });
-                            }
-                            let basis = Basis::Compliance { masses: vec![list] };
-                            push(j, basis, vec![format!("c{}", j + 1)], false, &mut families);
-                            continue;
+                            let basis = Basis::Tilt { axis, masses };
+                            push(j, basis, names, &mut families);
                         }
-                        let mut masses = Vec::new();
-                        let mut names = Vec::new();
-                        for k in j..n {
-                            masses.push(vec![Mass {
-                                anchor: Anchor::Link(k),
-                                offset: Vector3::zeros(),
-                                mass: 1.0,
-                            }]);
-                            names.push(format!("c{}.m{}", j + 1, k + 1));
-                        }
-                        masses.push(vec![Mass {
-                            anchor: Anchor::Tool,
-                            offset: Vector3::zeros(),
-                            mass: 1.0,
-                        }]);
-                        names.push(format!("c{}.tool", j + 1));
-                        push(j, Basis::Compliance { masses }, names, false, &mut families);
                     }
                 }
                 TermSpec::Harmonics { orders, joints } => {
@@ -270,7 +314,7 @@ impl ErrorModel {
                         let basis = Basis::Harmonics {
                             orders: orders.clone(),
                         };
-                        push(j, basis, names, true, &mut families);
+                        push(j, basis, names, &mut families);
                     }
                 }
                 TermSpec::Spline { spacing, joints } => {
@@ -281,12 +325,27 @@ impl ErrorModel {
                         let names = (0..knots.count())
                             .map(|i| format!("q{}.spline.{i}", j + 1))
                             .collect();
-                        push(j, Basis::Spline { knots }, names, true, &mut families);
+                        push(j, Basis::Spline { knots }, names, &mut families);
                     }
                 }
             }
         }
         let n = terms.len();
+        let mut seen = std::collections::BTreeSet::new();
+        for t in &terms {
+            if !seen.insert(t.name.as_str()) {
+                return Err(Error::Usage(format!(
+                    "--model '{spec}' gives coefficient {} twice (two terms of one family on the same joint); name each joint once",
+                    t.name
+                )));
+            }
+        }
+        let mut tilts: Vec<(usize, usize)> = terms
+            .iter()
+            .filter_map(|t| t.tilt.map(|a| (t.joint, a)))
+            .collect();
+        tilts.sort_unstable();
+        tilts.dedup();
         Ok(ErrorModel {
             spec: spec.clone(),
             families,
@@ -294,6 +353,7 @@ impl ErrorModel {
             coef: vec![0.0; n],
             gravity,
             ranges: ranges.to_vec(),
+            tilts,
         })
     }
 
@@ -311,7 +371,7 @@ impl ErrorModel {
     fn needs_pose(&self) -> bool {
         self.families
             .iter()
-            .any(|f| matches!(f.basis, Basis::Compliance { .. }))
+            .any(|f| matches!(f.basis, Basis::Compliance { .. } | Basis::Tilt { .. }))
     }
 
     /// The non-zero basis values at commanded joints `q`: `(coefficient index, phi)`, appended
@@ -347,15 +407,92 @@ impl ErrorModel {
                         out.push((f.first + i, self.gravity.torque(pose, f.joint, m)));
                     }
                 }
+                Basis::Tilt { axis, masses } => {
+                    let pose = pose.as_ref().expect("pose computed for tilts");
+                    for (i, m) in masses.iter().enumerate() {
+                        let tau = self.gravity.moment(pose, f.joint, m, *axis);
+                        out.push((f.first + i, tau));
+                    }
+                }
             }
         }
     }
 
     /// The joint correction `dq(q)` with coefficients `coef`, added to `q` in place.
+    /// Link tilts (entries with [`Term::tilt`]) are not joint corrections and are skipped.
     pub fn add_correction(&self, q: &mut [f64], basis: &[(usize, f64)], coef: &[f64]) {
         for &(i, phi) in basis {
-            q[self.terms[i].joint] += coef[i] * phi;
+            if self.terms[i].tilt.is_none() {
+                q[self.terms[i].joint] += coef[i] * phi;
+            }
         }
+    }
+
+    /// The tilt angles (rad) of [`ErrorModel::tilts`] for the basis values `basis` and
+    /// coefficients `coef`, as `(element of chain the tilt acts before, axis, angle)`.
+    pub fn tilt_angles(
+        &self,
+        chain: &Chain,
+        basis: &[(usize, f64)],
+        coef: &[f64],
+    ) -> Vec<(usize, usize, f64)> {
+        let mut out: Vec<(usize, usize, f64)> = self
+            .tilts
+            .iter()
+            .map(|&(j, a)| (chain.joint_elements[j], a, 0.0))
+            .collect();
+        for &(i, phi) in basis {
+            let t = &self.terms[i];
+            if let Some(a) = t.tilt {
+                let s = self
+                    .tilts
+                    .iter()
+                    .position(|&x| x == (t.joint, a))
+                    .expect("tilt listed at build");
+                out[s].2 += coef[i] * phi;
+            }
+        }
+        out
+    }
+
+    /// The tool frame of `chain` with this model at commanded joints `q`: the chain at
+    /// `q + dq(q)` with the link tilts turned in.
+    pub fn fk(&self, chain: &Chain, q: &[f64]) -> Frame {
+        let mut b = Vec::new();
+        self.basis(q, &mut b);
+        let mut qe = q.to_vec();
+        self.add_correction(&mut qe, &b, &self.coef);
+        if self.tilts.is_empty() {
+            return chain.fk(&qe);
+        }
+        let tilts = self.tilt_angles(chain, &b, &self.coef);
+        tilted_fk(chain, &qe, &tilts)
+    }
+
+    /// The chain with the link tilts at commanded joints `q` turned in as fixed elements (an
+    /// `Rx`/`Ry`/`Rz` before each tilted joint's element), for inverse kinematics; the chain
+    /// itself when the model has no tilts.
+    pub fn tilted_chain(&self, chain: &Chain, q: &[f64]) -> Chain {
+        if self.tilts.is_empty() {
+            return chain.clone();
+        }
+        let mut b = Vec::new();
+        self.basis(q, &mut b);
+        let tilts = self.tilt_angles(chain, &b, &self.coef);
+        let mut elements = Vec::with_capacity(chain.elements.len() + tilts.len());
+        for (k, e) in chain.elements.iter().enumerate() {
+            for &(at, axis, v) in &tilts {
+                if at == k {
+                    elements.push(crate::kinematics::Element {
+                        op: [Op::Rx, Op::Ry, Op::Rz][axis],
+                        value: v,
+                        joint: None,
+                    });
+                }
+            }
+            elements.push(e.clone());
+        }
+        Chain::new(elements)
     }
 
     /// The effective joints `q + dq(q)` of commanded joints `q`.
@@ -378,7 +515,9 @@ impl ErrorModel {
             self.basis(q, &mut b);
             let mut next = target.clone();
             for &(i, phi) in &b {
-                next[self.terms[i].joint] -= self.coef[i] * phi;
+                if self.terms[i].tilt.is_none() {
+                    next[self.terms[i].joint] -= self.coef[i] * phi;
+                }
             }
             let step = next
                 .iter()
@@ -487,7 +626,7 @@ impl Kinematics {
     pub fn fk(&self, q: &[f64]) -> Frame {
         match &self.model {
             None => self.chain.fk(q),
-            Some(m) => self.chain.fk(&m.effective(q)),
+            Some(m) => m.fk(&self.chain, q),
         }
     }
 
@@ -506,7 +645,10 @@ impl Kinematics {
 /// to `out` in that order. `basis` and `joint_tw` are scratch buffers.
 ///
 /// With `q_eff = q + sum_k c_k phi_k(q)`, `d tool / d c_k = J_joint(j_k)(q_eff) phi_k(q)`: the
-/// basis depends only on the commanded joints (and the nominal chain), so this is exact.
+/// basis depends only on the commanded joints (and the nominal chain), so this is exact. A link
+/// tilt `t = sum_k c_k phi_k(q)` is a rotation `R_a(t)` about axis `a` of joint `j`'s frame,
+/// inserted before the joint's element; its column is that rotation's (the axis `u` in the world
+/// and `u x (p_tool - o)`, the closed form of [`Chain::fk_jacobian`]) times `phi_k(q)`.
 #[allow(clippy::too_many_arguments)]
 pub fn apply(
     chain: &Chain,
@@ -523,14 +665,29 @@ pub fn apply(
     model.basis(q, basis);
     let mut qe = q.to_vec();
     model.add_correction(&mut qe, basis, coef);
+    let tilts = if model.tilts.is_empty() {
+        Vec::new()
+    } else {
+        model.tilt_angles(chain, basis, coef)
+    };
     if out.is_empty() {
-        return chain.fk(&qe);
+        return if tilts.is_empty() {
+            chain.fk(&qe)
+        } else {
+            tilted_fk(chain, &qe, &tilts)
+        };
     }
     which.clear();
     which.extend_from_slice(elements);
     which.extend_from_slice(&chain.joint_elements);
-    tw.resize(which.len(), Twist::default());
-    let f = chain.fk_jacobian(&qe, which, tw);
+    let nw = which.len();
+    tw.resize(nw + tilts.len(), Twist::default());
+    let f = if tilts.is_empty() {
+        chain.fk_jacobian(&qe, which, tw)
+    } else {
+        let (jw, tt) = tw.split_at_mut(nw);
+        tilted_fk_jacobian(chain, &qe, &tilts, which, jw, tt)
+    };
     let ne = elements.len();
     out[..ne].copy_from_slice(&tw[..ne]);
     for o in out[ne..].iter_mut() {
@@ -538,12 +695,92 @@ pub fn apply(
     }
     for &(i, phi) in basis.iter() {
         if let Some(col) = free[i] {
-            let jt = tw[ne + model.terms[i].joint];
+            let t = &model.terms[i];
+            let jt = match t.tilt {
+                None => tw[ne + t.joint],
+                Some(a) => {
+                    let s = model
+                        .tilts
+                        .iter()
+                        .position(|&x| x == (t.joint, a))
+                        .expect("tilt listed at build");
+                    tw[nw + s]
+                }
+            };
             out[ne + col] = Twist {
                 lin: jt.lin * phi,
                 ang: jt.ang * phi,
             };
         }
+    }
+    f
+}
+
+/// Forward kinematics of `chain` at joints `q` with rotations `(element, axis, angle)` turned in
+/// before the elements named (sorted by element, then axis).
+pub fn tilted_fk(chain: &Chain, q: &[f64], tilts: &[(usize, usize, f64)]) -> Frame {
+    let mut f = Frame::identity();
+    let mut t = 0;
+    for (k, e) in chain.elements.iter().enumerate() {
+        while t < tilts.len() && tilts[t].0 == k {
+            f.apply([Op::Rx, Op::Ry, Op::Rz][tilts[t].1], tilts[t].2);
+            t += 1;
+        }
+        f.apply(e.op, e.value + e.joint.map_or(0.0, |j| q[j]));
+    }
+    f
+}
+
+/// [`tilted_fk`] and the derivatives of the tool pose with respect to the values of the chain
+/// elements `which` (to `out`) and to each tilt angle (to `tilt_out`): the closed forms of
+/// [`Chain::fk_jacobian`] on the tilted chain.
+fn tilted_fk_jacobian(
+    chain: &Chain,
+    q: &[f64],
+    tilts: &[(usize, usize, f64)],
+    which: &[usize],
+    out: &mut [Twist],
+    tilt_out: &mut [Twist],
+) -> Frame {
+    let mut f = Frame::identity();
+    let mut axes: Vec<(Vector3<f64>, Vector3<f64>, bool)> =
+        Vec::with_capacity(chain.elements.len());
+    let mut tilt_axes: Vec<(Vector3<f64>, Vector3<f64>)> = Vec::with_capacity(tilts.len());
+    let mut t = 0;
+    for (k, e) in chain.elements.iter().enumerate() {
+        while t < tilts.len() && tilts[t].0 == k {
+            let a = tilts[t].1;
+            tilt_axes.push((f.r.column(a).into_owned(), f.p));
+            f.apply([Op::Rx, Op::Ry, Op::Rz][a], tilts[t].2);
+            t += 1;
+        }
+        axes.push((
+            f.r.column(e.op.axis()).into_owned(),
+            f.p,
+            e.op.is_rotation(),
+        ));
+        f.apply(e.op, e.value + e.joint.map_or(0.0, |j| q[j]));
+    }
+    let tip = f.p;
+    for (o, &k) in out.iter_mut().zip(which) {
+        let (axis, origin, rot) = axes[k];
+        *o = if rot {
+            Twist {
+                lin: axis.cross(&(tip - origin)),
+                ang: axis,
+            }
+        } else {
+            Twist {
+                lin: axis,
+                ang: Vector3::zeros(),
+            }
+        };
+    }
+    for (o, (axis, origin)) in tilt_out.iter_mut().zip(tilt_axes) {
+        *o = Twist {
+            lin: axis.cross(&(tip - origin)),
+            ang: axis,
+        };
     }
     f
 }

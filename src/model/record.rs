@@ -393,16 +393,26 @@ pub fn range_warnings(
             count.entry(j).or_insert((0, i, r)).0 += 1;
         }
     }
+    range_warning_lines(robot, &count, source)
+}
+
+/// The lines of [`range_warnings`] from per-joint counts `(rows outside, first such row
+/// 0-based, fitted range)`.
+pub fn range_warning_lines(
+    robot: &Robot,
+    count: &BTreeMap<usize, (usize, usize, [f64; 2])>,
+    source: &str,
+) -> Vec<String> {
     let quantities = robot.joint_quantities();
     count
-        .into_iter()
-        .map(|(j, (n, first, r))| {
+        .iter()
+        .map(|(&j, &(n, first, r))| {
             let unit = match quantities[j] {
                 crate::units::Quantity::Angle => robot.units.angle.name(),
                 crate::units::Quantity::Length => robot.units.length.name(),
             };
             format!(
-                "{source}: {n} row{} (first: row {}) have joint {} outside the range [{}, {}] {unit} its error maps were fitted on; there the maps are left out (geometry and compliance stay)",
+                "{source}: {n} row{} (first: row {}) have joint {} outside the range [{}, {}] {unit} its error maps were fitted on; there the maps are left out (geometry, compliance and tilts stay)",
                 if n == 1 { "" } else { "s" },
                 first + 1,
                 j + 1,

@@ -4,13 +4,14 @@
 //! model   = term ("+" term)*
 //! term    = "geometric"
 //!         | "compliance" [ "@" joints ]
+//!         | "tilt" [ "@" joints ]
 //!         | "harmonics:" order ("," order)* [ "@" joints ]
 //!         | "spline:" spacing [ "@" joints ]
 //! joints  = range ("," range)*          range = N | N "-" M   (1-based)
 //! ```
 //!
-//! `spacing` is the knot spacing in the robot file's angle unit. Without `@`, compliance applies to
-//! every joint and maps to every revolute joint. `geometric` alone (the default) adds nothing.
+//! `spacing` is the knot spacing in the robot file's angle unit. Without `@`, compliance and tilts
+//! apply to every joint and maps to every revolute joint. `geometric` alone (the default) adds nothing.
 
 use crate::error::{Error, Result};
 use std::fmt;
@@ -20,6 +21,12 @@ use std::fmt;
 pub enum TermSpec {
     /// Gravity-torque joint compliance (docs/models.md).
     Compliance {
+        /// 0-based joints, `None` for all.
+        joints: Option<Vec<usize>>,
+    },
+    /// Link tilts about the two axes of each joint's frame its own axis is not, proportional to
+    /// the gravity moments about them (docs/models.md).
+    Tilt {
         /// 0-based joints, `None` for all.
         joints: Option<Vec<usize>>,
     },
@@ -120,6 +127,7 @@ impl ModelSpec {
                     continue;
                 }
                 ("compliance", None) => TermSpec::Compliance { joints },
+                ("tilt", None) => TermSpec::Tilt { joints },
                 ("harmonics", Some(a)) => {
                     let mut orders = Vec::new();
                     for o in a.split(',') {
@@ -153,13 +161,13 @@ impl ModelSpec {
                 ("spline", None) => {
                     return Err(usage(spec, "spline needs its knot spacing, e.g. spline:5"))
                 }
-                ("geometric" | "compliance", Some(_)) => {
+                ("geometric" | "compliance" | "tilt", Some(_)) => {
                     return Err(usage(spec, format!("'{name}' takes no ':' arguments")))
                 }
                 _ => {
                     return Err(usage(
                         spec,
-                        format!("unknown term '{head}' (known: geometric, compliance, harmonics:ORDERS, spline:SPACING)"),
+                        format!("unknown term '{head}' (known: geometric, compliance, tilt, harmonics:ORDERS, spline:SPACING)"),
                     ))
                 }
             };
@@ -215,6 +223,10 @@ impl fmt::Display for ModelSpec {
                     write!(f, "compliance")?;
                     fmt_joints(joints, f)?;
                 }
+                TermSpec::Tilt { joints } => {
+                    write!(f, "tilt")?;
+                    fmt_joints(joints, f)?;
+                }
                 TermSpec::Harmonics { orders, joints } => {
                     let o: Vec<String> = orders.iter().map(|k| k.to_string()).collect();
                     write!(f, "harmonics:{}", o.join(","))?;
@@ -240,6 +252,7 @@ mod tests {
             "geometric",
             "geometric+compliance",
             "geometric+compliance@2-3+harmonics:1,2,101@1-3,5+spline:2.5@1-5",
+            "geometric+compliance+tilt@2-3",
         ] {
             let m = ModelSpec::parse(s).unwrap();
             assert_eq!(m.to_string(), s);
@@ -272,6 +285,8 @@ mod tests {
             ("harmonics:1@x", "joint number"),
             ("gravity", "unknown term"),
             ("compliance+compliance", "twice"),
+            ("tilt@2+tilt@2", "twice"),
+            ("tilt:1", "no ':'"),
             ("", "empty"),
         ] {
             let e = ModelSpec::parse(s).unwrap_err().to_string();

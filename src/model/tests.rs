@@ -24,7 +24,8 @@ fn configs(n: usize, seed: u64) -> Vec<Vec<f64>> {
 }
 
 fn full_model(robot: &Robot, q: &[Vec<f64>]) -> ErrorModel {
-    let spec = ModelSpec::parse("geometric+compliance+harmonics:1,3@1-6+spline:20@1-6").unwrap();
+    let spec =
+        ModelSpec::parse("geometric+compliance+tilt+harmonics:1,3@1-6+spline:20@1-6").unwrap();
     let ranges = joint_ranges(6, q.len(), |i| q[i].clone());
     ErrorModel::build(robot, &spec, &ranges).unwrap()
 }
@@ -196,6 +197,8 @@ fn noise_free_terms_are_recovered() {
         "harmonics:1,2,7@1-6",
         "spline:15@2-4",
         "compliance@2-3+harmonics:2@2+spline:30@1-5",
+        "tilt@2-3",
+        "compliance+tilt@2-4",
     ] {
         let (got, want, names, _) = recover(spec, 0.0);
         assert!(!names.is_empty());
@@ -280,4 +283,91 @@ fn known_masses_give_one_compliance_per_joint_the_weighted_sum_of_the_lumped_one
             );
         }
     }
+}
+
+#[test]
+fn noisy_tilts_are_recovered_within_a_few_std() {
+    let (got, want, names, std) = recover("compliance@2-3+tilt@2-3", 0.01);
+    assert!(names.iter().any(|n| n.starts_with("t2x")));
+    for k in 0..got.len() {
+        let z = (got[k] - want[k]) / std[k];
+        assert!(
+            z.abs() < 5.0,
+            "{}: {} vs {} (std {})",
+            names[k],
+            got[k],
+            want[k],
+            std[k]
+        );
+    }
+}
+
+#[test]
+fn tilt_moments_match_a_hand_computation_and_turn_the_link() {
+    // The planar arm of the compliance test with joint 2's link offset 200 mm along its axis:
+    // joint 2's frame before its rotation has x along the first link, y up and z = -y of the
+    // base (after alpha1 = 90 deg); a unit mass at the tool, 0.3 m out along x and 0.2 m along
+    // -y of the base from joint 2, pulls down (-z of the base).
+    let text = r#"
+name = "planar"
+[units]
+length = "mm"
+angle = "deg"
+[[joint]]
+convention = "dh"
+alpha = 90.0
+a = 400.0
+d = 0.0
+[[joint]]
+convention = "dh"
+a = 300.0
+d = 200.0
+alpha = 0.0
+"#;
+    let robot = Robot::from_toml_str(text, "planar.toml").unwrap();
+    let spec = ModelSpec::parse("tilt@2").unwrap();
+    let mut model = ErrorModel::build(&robot, &spec, &[[0.0, 0.0]; 2]).unwrap();
+    let names: Vec<&str> = model.terms.iter().map(|t| t.name.as_str()).collect();
+    assert_eq!(names, ["t2x.m2", "t2x.tool", "t2y.m2", "t2y.tool"]);
+    let q = [0.0, 0.0];
+    let mut b = Vec::new();
+    model.basis(&q, &mut b);
+    let gravity = model.gravity.clone();
+    let frames = gravity.chain.frames(&q);
+    let k = gravity.chain.joint_elements[1];
+    let f = frames[k - 1];
+    // Moment of the unit mass at the tool about joint 2's frame origin, N m.
+    let r = (frames.last().unwrap().p - f.p) / 1000.0;
+    let m = r.cross(&Vector3::new(0.0, 0.0, -compliance::G0));
+    let by_name = |n: &str| {
+        b.iter()
+            .find(|(i, _)| model.terms[*i].name == n)
+            .map(|&(_, v)| v)
+            .unwrap()
+    };
+    let (mx, my) = (f.r.column(0).dot(&m), f.r.column(1).dot(&m));
+    assert!((by_name("t2x.tool") - mx).abs() < 1e-12);
+    assert!((by_name("t2y.tool") - my).abs() < 1e-12);
+    // The 0.2 m offset twists the first link: a moment of 0.2 m * g about the frame's x (along
+    // the link); about its y (vertical) none (the 0.3 m reach loads joint 2's own axis).
+    assert!((mx - 0.2 * compliance::G0).abs() < 1e-9, "{mx}");
+    assert!(my.abs() < 1e-12, "{my}");
+    // A tilt turns the tool about that axis through joint 2's origin by c * moment.
+    let c = 1e-4;
+    let i = model
+        .terms
+        .iter()
+        .position(|t| t.name == "t2x.tool")
+        .unwrap();
+    model.coef[i] = c;
+    let chain = robot.chain();
+    let tool = model.fk(&chain, &q);
+    let plain = chain.fk(&q);
+    let angle = c * mx;
+    let axis = f.r.column(0).into_owned();
+    let turned = nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), angle);
+    let want = f.p + turned * (plain.p - f.p);
+    assert!((tool.p - want).norm() < 1e-9, "{} vs {}", tool.p, want);
+    // Tilts do not touch the joint variables.
+    assert_eq!(model.effective(&q), q.to_vec());
 }
