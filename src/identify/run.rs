@@ -1246,8 +1246,16 @@ pub fn summary(r: &Report, robot: &Robot) -> String {
     ));
     if !r.unidentifiable.is_empty() {
         s.push_str("held at nominal (not identifiable from these measurements):\n");
-        for u in &r.unidentifiable {
-            s.push_str(&format!("  {}: {}\n", u.name, u.why));
+        // Term coefficients folded per family and joint; the report lists each.
+        let held: Vec<(&str, &str)> = r
+            .unidentifiable
+            .iter()
+            .map(|u| (u.name.as_str(), u.why.as_str()))
+            .collect();
+        let identified: Vec<&str> = r.parameters.iter().map(|p| p.name.as_str()).collect();
+        for line in crate::model::summary::held_lines(&held, &identified) {
+            s.push_str(&line);
+            s.push('\n');
         }
     }
     if let Some(c) = &r.comparison {

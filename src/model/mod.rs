@@ -19,6 +19,7 @@ pub mod problem;
 pub mod record;
 pub mod spec;
 pub mod spline;
+pub mod summary;
 
 pub use problem::ModelProblem;
 pub use spec::{ModelSpec, TermSpec};
