@@ -329,3 +329,56 @@ fn compensate_warns_outside_the_fitted_ranges_and_still_lands() {
         );
     }
 }
+
+#[test]
+fn simulate_measures_tilts_and_urdf_export_names_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut text = std::fs::read_to_string(robot_path("ur5-gts3800.toml")).unwrap();
+    text.push_str(
+        "\n[model]\nterms = \"geometric+tilt@2-3\"\nranges = [[-360.0, 360.0], [-360.0, 360.0], [-360.0, 360.0], [-360.0, 360.0], [-360.0, 360.0], [-360.0, 360.0]]\n[model.coefficients]\n\"t2x.m6\" = 0.0004\n\"t3x.m4\" = -0.0003\n\"t3y.m6\" = 0.0002\n",
+    );
+    let truth = write(dir.path(), "truth.toml", &text);
+    let log = dir.path().join("log.csv").display().to_string();
+    let (code, _, err) = run_kincal(&[
+        "simulate",
+        "--robot",
+        &truth,
+        "--measure",
+        "points",
+        "--count",
+        "300",
+        "--seed",
+        "4",
+        "-o",
+        &log,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let logged = std::fs::read_to_string(&log).unwrap();
+    let again = stdout_of(&["fk", "--robot", &truth, &log]);
+    assert!(max_distance(&xyz(&again), &xyz(&logged)) < 1e-6);
+    let plain = stdout_of(&["fk", "--robot", &robot_arg("ur5-gts3800.toml"), &log]);
+    assert!(max_distance(&xyz(&plain), &xyz(&logged)) > 0.01);
+    let fit = |model: &str| {
+        let report = dir.path().join("r.json").display().to_string();
+        let (code, _, err) = run_kincal(&[
+            "identify",
+            "--robot",
+            &robot_arg("ur5-gts3800.toml"),
+            "--model",
+            model,
+            "--report",
+            &report,
+            &log,
+        ]);
+        assert_eq!(code, 0, "{err}");
+        read_json(&report)["fit"]["rms_after"].as_f64().unwrap()
+    };
+    assert!(fit("geometric") > 1e-3);
+    assert!(fit("geometric+tilt@2-3") < 1e-6);
+    let (code, _, err) = run_kincal(&["robot", "export", "--format", "urdf", &truth]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        err.contains("'geometric+tilt@2-3'") && err.contains("link tilts"),
+        "{err}"
+    );
+}

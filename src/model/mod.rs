@@ -10,6 +10,9 @@
 //! - uniform cubic B-splines over the joint's fitted range ([`spline`], names `q2.spline.7`);
 //! - gravity compliance: the gravity torque about joint `j` of lumped unit masses at the origins
 //!   of the links it carries and at the tool point ([`compliance`], names `c2.m3`, `c2.tool`).
+//! - link tilts: rotations about the two other axes of joint `j`'s frame, proportional to the
+//!   gravity moments of the same masses about them (names `t2x.m3`, `t2y.tool`); they turn the
+//!   chain instead of correcting a joint variable ([`apply`], [`ErrorModel::fk`]).
 //!
 //! Maps hold only over the joint ranges they were fitted on: outside them they contribute zero
 //! (the geometry, compliance and tilts stay) and [`ErrorModel::outside`] names the joint.

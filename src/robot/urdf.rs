@@ -763,7 +763,7 @@ pub fn terms_urdf_cannot_express(robot: &Robot) -> Vec<String> {
     }
     let fitted = m.coefficients.values().filter(|c| **c != 0.0).count();
     vec![format!(
-        "the non-geometric error model '{}' ([model] table, {} non-zero coefficients: joint-angle maps and gravity compliance are functions of the joint angles, not fixed transforms)",
+        "the non-geometric error model '{}' ([model] table, {} non-zero coefficients: joint-angle maps, gravity compliance and link tilts are functions of the joint angles, not fixed transforms)",
         m.spec, fitted
     )]
 }
