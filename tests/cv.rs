@@ -346,3 +346,143 @@ fn ladder_finds_a_gear_harmonic_and_chooses_a_richer_rung() {
     let geometric = &r.rungs[0].cv.k_fold.held_out;
     assert!(best.mean < 0.7 * geometric.mean, "{text}");
 }
+
+/// Every `step`-th joint configuration (rad) of a log of the UR10 ipa dataset (`;` separated,
+/// decimal commas, joints in radians in the columns named below).
+fn ipa_joints(file: &str, step: usize, count: usize) -> Vec<Vec<f64>> {
+    let path = format!("{}/datasets/ur10-ipa/{file}", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(';').collect();
+    let cols: Vec<usize> = [
+        "shoulder_pan",
+        "shoulder_lift",
+        "elbow",
+        "wrist_1",
+        "wrist_2",
+        "wrist_3",
+    ]
+    .iter()
+    .map(|n| {
+        head.iter()
+            .position(|h| *h == format!("{n}_joint"))
+            .unwrap()
+    })
+    .collect();
+    lines
+        .step_by(step)
+        .take(count)
+        .map(|l| {
+            let f: Vec<&str> = l.split(';').collect();
+            cols.iter()
+                .map(|&c| f[c].replace(',', ".").parse().unwrap())
+                .collect()
+        })
+        .collect()
+}
+
+/// Points of `robot` at `qs` with geometric errors and an error no fitted model has (joint
+/// harmonics of orders 9 and 7 on joints 2 and 3, about 0.1 mm at the tool), noise `sigma` mm
+/// per axis.
+fn unmodelled_points(
+    robot: &kincal::robot::Robot,
+    qs: &[Vec<f64>],
+    sigma: f64,
+    seed: u64,
+) -> Measurements {
+    let truth = robot
+        .with_errors([("a2", 0.3), ("theta3", 0.02), ("d4", 0.25)])
+        .unwrap();
+    let chain = truth.chain();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let nd = Normal::new(0.0, sigma).unwrap();
+    let mut pts = Points::new(6);
+    for q in qs {
+        let mut qe = q.clone();
+        qe[1] += 1.7e-4 * (9.0 * q[1]).sin();
+        qe[2] += 1.0e-4 * (7.0 * q[2]).cos();
+        let p = chain.fk(&qe).p
+            + nalgebra::Vector3::new(
+                nd.sample(&mut rng),
+                nd.sample(&mut rng),
+                nd.sample(&mut rng),
+            );
+        pts.push(q, p);
+    }
+    Measurements::Points(pts)
+}
+
+/// Mean 3D error (mm) of a fitted model on `data`, the measurement frame refitted first.
+fn refitted_mean_error(fit: &kincal::identify::cv::FittedChain, data: &Measurements) -> f64 {
+    use kincal::identify::cv::FittedModel;
+    let pred: Vec<nalgebra::Vector3<f64>> = (0..data.len())
+        .map(|i| fit.tool_frame(data.joints(i)).p)
+        .collect();
+    let meas: Vec<nalgebra::Vector3<f64>> = (0..data.len()).map(|i| data.position(i)).collect();
+    let t = kincal::kinematics::register::rigid(&pred, &meas).unwrap();
+    pred.iter()
+        .zip(&meas)
+        .map(|(p, m)| (t.transform_point(p) - m).norm())
+        .sum::<f64>()
+        / data.len() as f64
+}
+
+#[test]
+fn compliance_fitted_on_one_campaign_is_no_worse_than_geometric_on_another() {
+    // Lumped-mass compliance columns are nearly collinear on a given set of poses; fitted without
+    // a prior they take large cancelling values against what the model lacks, which hold on the
+    // training poses and not on others (the UR10's series A -> B, docs/models.md). The poses are
+    // the real ones of the two series; the robot is simulated.
+    let robot = common::library_robot("ur10.toml");
+    let a = ipa_joints("series_a_grid.csv", 29, 400);
+    let b = ipa_joints("series_b_joint_configurations.csv", 5, 290);
+    let (train, test) = (
+        unmodelled_points(&robot, &a, 0.01, 1),
+        unmodelled_points(&robot, &b, 0.01, 2),
+    );
+    let meta = LogMeta {
+        source: "sim".into(),
+        lines: (2..train.len() as u64 + 2).collect(),
+        ..Default::default()
+    };
+    let (_, all) = robot.compile();
+    let mut set = kincal::params::select(&robot, None, "test").unwrap();
+    for p in all
+        .iter()
+        .filter(|p| p.group == kincal::robot::ParamGroup::Base)
+    {
+        if set.position(&p.name).is_none() {
+            set.params.push(p.clone());
+        }
+    }
+    let fit = |terms: Option<&str>, ridge: f64| {
+        let cfg = Config {
+            ridge_maps: ridge,
+            ..Config::default()
+        };
+        let f = kincal::identify::cv::ModelFitter {
+            robot: &robot,
+            set: &set,
+            cfg: &cfg,
+            weight: 1000.0,
+            terms: terms.map(|t| ModelSpec::parse(t).unwrap()),
+            keep: None,
+            exclude: Vec::new(),
+        };
+        let fitted = f.fit_chain(&train, &meta).unwrap();
+        (
+            refitted_mean_error(&fitted, &train),
+            refitted_mean_error(&fitted, &test),
+        )
+    };
+    let geometric = fit(None, 0.1);
+    let prior = fit(Some("geometric+compliance"), 0.1);
+    let free = fit(Some("geometric+compliance"), 0.0);
+    let text = format!(
+        "mean error on series A / B poses, mm: geometric {geometric:?}, compliance with its prior {prior:?}, without {free:?}"
+    );
+    assert!(prior.0 <= geometric.0 + 1e-6, "{text}");
+    assert!(prior.1 <= 1.05 * geometric.1, "{text}");
+    // The scenario is the one that needs the prior: without it the other poses suffer.
+    assert!(free.1 > 1.5 * geometric.1, "{text}");
+}

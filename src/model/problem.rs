@@ -45,11 +45,21 @@ impl<'a> ModelProblem<'a> {
         let (elements, terms) = split(set);
         let ne = elements.len();
         let prior = if ridge > 0.0 {
+            let torque = torque_scales(model, &terms, data);
             terms
                 .iter()
                 .enumerate()
-                .filter(|(_, &t)| model.terms[t].map)
-                .map(|(k, _)| (ne + k, ridge))
+                .filter_map(|(k, &t)| {
+                    if model.terms[t].map {
+                        Some((ne + k, ridge))
+                    } else {
+                        // A compliance: its basis value is a torque, so the lever is the arm's
+                        // at the largest torque it sees.
+                        torque[k]
+                            .filter(|&s| s > 0.0 && s.is_finite())
+                            .map(|s| (ne + k, ridge * s))
+                    }
+                })
                 .collect()
         } else {
             Vec::new()
@@ -75,6 +85,40 @@ impl<'a> ModelProblem<'a> {
         }
         (chain, coef)
     }
+}
+
+/// For each coefficient of `terms` that is a compliance (not a map), the largest magnitude of its
+/// basis (the gravity torque, N m per unit mass, or N for a prismatic joint) over the rows of
+/// `data`; `None` for maps.
+///
+/// The compliance prior (docs/models.md, "Ridge"): a compliance coefficient `c` moves the tool by
+/// about `reach * tau * c`, so the map prior `w = sqrt(lambda) * reach` becomes
+/// `w * tau_max`: as if the deflection at the largest torque the coefficient sees were measured
+/// to be zero `lambda` times. With lumped unit masses many compliance columns are nearly
+/// collinear on a given set of poses (`c3.m3` against `c3.m5`); without a prior such pairs take
+/// large cancelling values that hold on the training poses and not on others.
+pub fn torque_scales(model: &ErrorModel, terms: &[usize], data: &Measurements) -> Vec<Option<f64>> {
+    let mut scale: Vec<Option<f64>> = terms
+        .iter()
+        .map(|&t| (!model.terms[t].map).then_some(0.0))
+        .collect();
+    if scale.iter().all(Option::is_none) {
+        return scale;
+    }
+    let mut col = vec![None; model.len()];
+    for (k, &t) in terms.iter().enumerate() {
+        col[t] = Some(k);
+    }
+    let mut basis = Vec::new();
+    for i in 0..data.len() {
+        model.basis(data.joints(i), &mut basis);
+        for &(t, phi) in &basis {
+            if let Some(s) = col[t].and_then(|k| scale[k].as_mut()) {
+                *s = s.max(phi.abs());
+            }
+        }
+    }
+    scale
 }
 
 /// The chain elements and the coefficient indices of a parameter set, each in set order.
