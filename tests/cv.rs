@@ -257,6 +257,7 @@ fn ladder_points(
     n: usize,
     harmonic: Option<(u32, f64)>,
     sigma: f64,
+    seed: u64,
 ) -> (kincal::robot::Robot, Measurements) {
     let robot = common::library_robot("ur5.toml");
     let mut truth = robot
@@ -268,7 +269,7 @@ fn ladder_points(
         ])
         .unwrap();
     truth.base = [2800.0, -450.0, 320.0, 1.5, -2.0, 147.0];
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let qs = kincal::simulate::random_configurations(&robot, n, &mut rng);
     let chain = truth.chain();
     let model = harmonic.map(|(order, amp)| {
@@ -324,7 +325,7 @@ fn climb(robot: &kincal::robot::Robot, data: &Measurements) -> ladder::LadderRep
 
 #[test]
 fn ladder_keeps_geometric_when_the_robot_has_no_other_errors() {
-    let (robot, data) = ladder_points(400, None, 0.02);
+    let (robot, data) = ladder_points(400, None, 0.02, 21);
     let r = climb(&robot, &data);
     assert_eq!(r.chosen, 0, "{}", ladder::summary_lines(&r, &robot));
     assert_eq!(r.model, "geometric");
@@ -334,7 +335,7 @@ fn ladder_keeps_geometric_when_the_robot_has_no_other_errors() {
 #[test]
 fn ladder_finds_a_gear_harmonic_and_chooses_a_richer_rung() {
     // 2e-4 rad at order 9 on the shoulder: about 0.1 mm at the tool, five times the noise.
-    let (robot, data) = ladder_points(400, Some((9, 2e-4)), 0.02);
+    let (robot, data) = ladder_points(400, Some((9, 2e-4)), 0.02, 21);
     let r = climb(&robot, &data);
     let text = ladder::summary_lines(&r, &robot);
     assert!(r.chosen > 0, "{text}");
@@ -485,4 +486,62 @@ fn compliance_fitted_on_one_campaign_is_no_worse_than_geometric_on_another() {
     assert!(prior.1 <= 1.05 * geometric.1, "{text}");
     // The scenario is the one that needs the prior: without it the other poses suffer.
     assert!(free.1 > 1.5 * geometric.1, "{text}");
+}
+
+#[test]
+fn with_campaigns_the_ladder_is_judged_on_the_next_campaign() {
+    // Campaign "a" has a joint-2 gear harmonic, campaign "b" (the same robot measured again) has
+    // not: pooled K-fold rewards the harmonic, but fitted on one campaign it misleads on the
+    // other. The ladder must judge on leave-campaign-out and choose nothing worse than geometric.
+    let (robot, with) = ladder_points(200, Some((9, 2e-4)), 0.01, 21);
+    let (_, without) = ladder_points(200, None, 0.01, 22);
+    let data = kincal::identify::cv::concat(&[with, without]).unwrap();
+    let meta = LogMeta {
+        source: "sim".into(),
+        lines: (2..data.len() as u64 + 2).collect(),
+        campaigns: Some(
+            (0..data.len())
+                .map(|i| if i < 200 { "a" } else { "b" }.to_string())
+                .collect(),
+        ),
+        ..Default::default()
+    };
+    let (_, all) = robot.compile();
+    let mut set = kincal::params::select(&robot, None, "test").unwrap();
+    for p in all
+        .iter()
+        .filter(|p| p.group == kincal::robot::ParamGroup::Base)
+    {
+        if set.position(&p.name).is_none() {
+            set.params.push(p.clone());
+        }
+    }
+    let cfg = Config::default();
+    let (r, _) = ladder::climb(&robot, &set, &data, &meta, 5, &cfg, 1000.0, &|_, _, _| {}).unwrap();
+    let text = ladder::summary_lines(&r, &robot);
+    assert_eq!(r.judged_on, kincal::identify::cv::Scheme::LeaveCampaignOut);
+    let lco = |i: usize| {
+        r.rungs[i]
+            .cv
+            .leave_campaign_out
+            .as_ref()
+            .unwrap()
+            .held_out
+            .mean
+    };
+    let kf = |i: usize| r.rungs[i].cv.k_fold.held_out.mean;
+    // The scenario: a harmonic rung wins on K-fold and loses on the next campaign.
+    let h = r
+        .rungs
+        .iter()
+        .position(|g| g.model.contains("harmonics:9"))
+        .unwrap_or_else(|| panic!("no harmonic rung: {text}"));
+    assert!(kf(h) < 0.9 * kf(0) && lco(h) > lco(0), "{text}");
+    assert!(!r.rungs[r.chosen].model.contains("harmonics"), "{text}");
+    assert!(lco(r.chosen) <= lco(0) && kf(r.chosen) <= kf(0), "{text}");
+    assert!(
+        r.note.as_deref().unwrap_or("").contains("harmonics:9"),
+        "{text}"
+    );
+    assert!(text.contains("leave-campaign-out error"), "{text}");
 }

@@ -231,6 +231,13 @@ pub struct LadderReport {
     pub model: String,
     /// How it was chosen.
     pub rule: String,
+    /// The estimate the rungs were judged on: `leave-campaign-out` when the training
+    /// measurements hold two or more campaigns, else `k-fold`.
+    pub judged_on: cv::Scheme,
+    /// Why the chosen rung is not the one with the lowest judged error, when it is not (geometric
+    /// kept, or a rung set aside for being worse than geometric on some estimate).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
     /// Ridge strength on the map coefficients (`--ridge-maps`).
     pub ridge: f64,
 }
@@ -247,6 +254,74 @@ pub fn one_standard_error(errors: &[(f64, f64)]) -> usize {
     let (e, se) = errors[best];
     let limit = e + if se.is_finite() { se } else { 0.0 };
     errors.iter().position(|x| x.0 <= limit).unwrap_or(best)
+}
+
+/// The choice among the rungs (simplest first, rung 0 geometric): the one-standard-error rule
+/// ([`one_standard_error`]) on the leave-campaign-out error when every rung has one, else on the
+/// K-fold error, among the rungs whose held-out mean error is no worse than geometric's on every
+/// estimate they have (K-fold and leave-campaign-out). Returns the rung, the scheme judged on, and
+/// a note saying why when geometric is kept though a richer rung had a lower error somewhere, or
+/// when a rung was set aside.
+pub fn choose(rungs: &[Rung]) -> (usize, cv::Scheme, Option<String>) {
+    if rungs.is_empty() {
+        return (0, cv::Scheme::KFold, None);
+    }
+    let by_campaign = rungs.iter().all(|r| r.cv.leave_campaign_out.is_some());
+    let judged = |r: &Rung| -> (f64, f64) {
+        let e = match (&r.cv.leave_campaign_out, by_campaign) {
+            (Some(c), true) => c,
+            _ => &r.cv.k_fold,
+        };
+        (e.held_out.mean, e.mean_se)
+    };
+    let estimates = |r: &Rung| -> Vec<f64> {
+        std::iter::once(r.cv.k_fold.held_out.mean)
+            .chain(r.cv.leave_campaign_out.as_ref().map(|c| c.held_out.mean))
+            .collect()
+    };
+    let geo = estimates(&rungs[0]);
+    let no_worse = |r: &Rung| {
+        estimates(r)
+            .iter()
+            .zip(&geo)
+            .all(|(e, g)| e.is_finite() && *e <= *g)
+    };
+    let eligible: Vec<usize> = (0..rungs.len())
+        .filter(|&i| i == 0 || no_worse(&rungs[i]))
+        .collect();
+    let errors: Vec<(f64, f64)> = eligible.iter().map(|&i| judged(&rungs[i])).collect();
+    let chosen = eligible[one_standard_error(&errors)];
+    let scheme = if by_campaign {
+        cv::Scheme::LeaveCampaignOut
+    } else {
+        cv::Scheme::KFold
+    };
+    let what = if by_campaign {
+        "leave-campaign-out"
+    } else {
+        "K-fold"
+    };
+    let better_somewhere = |i: usize| estimates(&rungs[i]).iter().zip(&geo).any(|(e, g)| *e < *g);
+    // Rungs better than geometric on one estimate and worse on another.
+    let set_aside: Vec<&str> = (1..rungs.len())
+        .filter(|&i| !eligible.contains(&i) && better_somewhere(i))
+        .map(|i| rungs[i].model.as_str())
+        .collect();
+    let note = if chosen == 0 && (1..rungs.len()).any(better_somewhere) {
+        Some(if set_aside.is_empty() {
+            format!("geometric kept: the richer rungs' {what} gain is within one standard error of geometric's error")
+        } else {
+            format!("geometric kept: better than geometric on one held-out estimate but worse on another (the terms do not carry over): {}", set_aside.join(", "))
+        })
+    } else if !set_aside.is_empty() {
+        Some(format!(
+            "set aside, better than geometric on one held-out estimate but worse on another: {}",
+            set_aside.join(", ")
+        ))
+    } else {
+        None
+    };
+    (chosen, scheme, note)
 }
 
 /// What the ladder reports while it climbs: rung index (0-based), most rungs, model; at the end
@@ -373,17 +448,20 @@ pub fn climb(
             run_rung(spec, &mut rungs, &mut held)?;
         }
     }
-    let errors: Vec<(f64, f64)> = rungs
-        .iter()
-        .map(|(_, r)| (r.cv.k_fold.held_out.mean, r.cv.k_fold.mean_se))
-        .collect();
     progress(rungs.len(), rungs.len(), "");
-    let chosen = one_standard_error(&errors);
+    let scored: Vec<Rung> = rungs.iter().map(|r| r.1.clone()).collect();
+    let (chosen, judged_on, note) = choose(&scored);
     let spec = rungs[chosen].0.clone();
+    let what = match judged_on {
+        cv::Scheme::LeaveCampaignOut => "leave-campaign-out",
+        cv::Scheme::KFold => "K-fold",
+    };
     let report = LadderReport {
         model: rungs[chosen].1.model.clone(),
         chosen,
-        rule: "the simplest rung whose K-fold held-out mean 3D error is within one standard error of the best rung's (Hastie, Tibshirani and Friedman, ESL 7.10)".into(),
+        rule: format!("among the rungs no worse than geometric on every held-out estimate, the simplest whose {what} held-out mean 3D error is within one standard error of the best one's (Hastie, Tibshirani and Friedman, ESL 7.10)"),
+        judged_on,
+        note,
         ridge: cfg.ridge_maps,
         rungs: rungs.into_iter().map(|r| r.1).collect(),
     };
@@ -415,7 +493,17 @@ pub fn summary_lines(r: &LadderReport, robot: &Robot) -> String {
             g.model
         ));
     }
-    s.push_str(&format!("chosen (one-standard-error rule): {}\n", r.model));
+    s.push_str(&format!(
+        "chosen (one-standard-error rule on the {} error): {}\n",
+        match r.judged_on {
+            cv::Scheme::LeaveCampaignOut => "leave-campaign-out",
+            cv::Scheme::KFold => "K-fold",
+        },
+        r.model
+    ));
+    if let Some(n) = &r.note {
+        s.push_str(&format!("  {n}\n"));
+    }
     s
 }
 
@@ -441,6 +529,79 @@ mod tests {
         assert_eq!(one_standard_error(&[(0.052, 0.01), (0.05, 0.01)]), 0);
         // Unknown standard error (one fold): the best.
         assert_eq!(one_standard_error(&[(0.2, f64::NAN), (0.1, f64::NAN)]), 1);
+    }
+
+    fn rung(model: &str, k_fold: (f64, f64), campaigns: Option<(f64, f64)>) -> Rung {
+        let estimate = |scheme, (mean, se): (f64, f64)| cv::Estimate {
+            scheme,
+            model: model.into(),
+            held_out: cv::Errors {
+                count: 10,
+                mean,
+                rms: mean,
+            },
+            mean_se: se,
+            rms_se: se,
+            inside_ranges: cv::Errors {
+                count: 10,
+                mean,
+                rms: mean,
+            },
+            outside_ranges: cv::Errors {
+                count: 0,
+                mean: 0.0,
+                rms: 0.0,
+            },
+            frame_refitted: false,
+            folds: Vec::new(),
+        };
+        Rung {
+            model: model.into(),
+            parameters: 1,
+            cv: CvReport {
+                k_fold: estimate(cv::Scheme::KFold, k_fold),
+                leave_campaign_out: campaigns.map(|c| estimate(cv::Scheme::LeaveCampaignOut, c)),
+            },
+        }
+    }
+
+    #[test]
+    fn campaigns_judge_the_ladder_and_nothing_worse_than_geometric_is_chosen() {
+        // Without campaigns: the K-fold one-standard-error rule.
+        let plain = [
+            rung("geometric", (0.40, 0.01), None),
+            rung("+c", (0.30, 0.01), None),
+            rung("+h", (0.20, 0.01), None),
+        ];
+        let (c, scheme, note) = choose(&plain);
+        assert_eq!((c, scheme, note), (2, cv::Scheme::KFold, None));
+        // With campaigns the leave-campaign-out error judges: +h gains within a campaign but is
+        // worse than geometric on the next one, so +c is chosen, and +h is named as set aside.
+        let split = [
+            rung("geometric", (0.40, 0.01), Some((0.50, 0.02))),
+            rung("+c", (0.38, 0.01), Some((0.45, 0.02))),
+            rung("+h", (0.20, 0.01), Some((0.60, 0.02))),
+        ];
+        let (c, scheme, note) = choose(&split);
+        assert_eq!((c, scheme), (1, cv::Scheme::LeaveCampaignOut));
+        assert!(note.unwrap().contains("+h"));
+        // Every richer rung worse than geometric on one estimate: geometric, and it says so.
+        let worse = [
+            rung("geometric", (0.40, 0.01), Some((0.50, 0.02))),
+            rung("+c", (0.30, 0.01), Some((0.55, 0.02))),
+            rung("+h", (0.41, 0.01), Some((0.45, 0.02))),
+        ];
+        let (c, _, note) = choose(&worse);
+        assert_eq!(c, 0);
+        assert!(note.unwrap().starts_with("geometric kept"));
+        // A lower error within one standard error only: geometric, with the reason.
+        let close = [
+            rung("geometric", (0.40, 0.02), None),
+            rung("+c", (0.39, 0.02), None),
+        ];
+        let (c, _, note) = choose(&close);
+        assert_eq!(c, 0);
+        assert!(note.unwrap().contains("within one standard error"));
     }
 
     #[test]
