@@ -366,6 +366,10 @@ fn simulate_measures_tilts_and_urdf_export_names_them() {
             &robot_arg("ur5-gts3800.toml"),
             "--model",
             model,
+            // Noise-free recovery: no ridge prior (compliance and tilt coefficients carry one by
+            // default, which biases an exact fit by design).
+            "--ridge-maps",
+            "0",
             "--report",
             &report,
             &log,
