@@ -11,11 +11,13 @@ pub mod plausibility;
 pub mod points;
 pub mod poses;
 pub mod registered;
+pub mod tool;
 
 pub use planes::{Planes, Touches};
 pub use points::{PointProblem, Points};
 pub use poses::{PoseProblem, Poses};
 pub use registered::RegisteredPoints;
+pub use tool::ToolMeasurements;
 
 use crate::robot::{ParamGroup, Robot};
 use crate::units::Quantity;

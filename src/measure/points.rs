@@ -1,6 +1,7 @@
 //! Measured tool points (laser tracker, measurement arm, controller TCP): three residuals each.
 
-use crate::kinematics::{Chain, Twist};
+use super::tool::{eval_tool, ToolMeasurements};
+use crate::kinematics::{Chain, Frame, Twist};
 use crate::solve::Problem;
 use nalgebra::Vector3;
 use std::ops::Range;
@@ -80,25 +81,37 @@ impl Problem for PointProblem<'_> {
         want_jac: bool,
         sink: &mut crate::solve::BlockSink,
     ) {
-        let chain = self.chain.perturbed(&self.params, x);
-        let n = self.params.len();
-        let mut tw = vec![Twist::default(); if want_jac { n } else { 0 }];
-        let mut jac = vec![0.0; if want_jac { 3 * n } else { 0 }];
-        for i in range {
-            let q = self.data.joints(i);
-            let f = if want_jac {
-                let f = chain.fk_jacobian(q, &self.params, &mut tw);
-                for (k, t) in tw.iter().enumerate() {
-                    jac[k] = t.lin.x;
-                    jac[n + k] = t.lin.y;
-                    jac[2 * n + k] = t.lin.z;
-                }
-                f
-            } else {
-                chain.fk(q)
-            };
-            let r = f.p - self.data.p[i];
-            sink(i, &[r.x, r.y, r.z], &jac);
+        eval_tool(
+            self.chain,
+            &self.params,
+            self.data,
+            0.0,
+            x,
+            range,
+            want_jac,
+            sink,
+        );
+    }
+}
+
+impl ToolMeasurements for Points {
+    const ROWS: usize = 3;
+    fn len(&self) -> usize {
+        self.p.len()
+    }
+    fn joints(&self, i: usize) -> &[f64] {
+        Points::joints(self, i)
+    }
+    fn residual(&self, i: usize, f: &Frame, _: f64, out: &mut [f64]) {
+        let r = f.p - self.p[i];
+        out.copy_from_slice(&[r.x, r.y, r.z]);
+    }
+    fn jacobian(tw: &[Twist], _: f64, jac: &mut [f64]) {
+        let n = tw.len();
+        for (k, t) in tw.iter().enumerate() {
+            jac[k] = t.lin.x;
+            jac[n + k] = t.lin.y;
+            jac[2 * n + k] = t.lin.z;
         }
     }
 }

@@ -3,7 +3,8 @@
 //! The orientation residual is the rotation vector of `R_model R_measured^T` (world frame), scaled
 //! by `weight` (mm per rad) so that position and orientation rows are commensurate.
 
-use crate::kinematics::{rotation_vector, Chain, Twist};
+use super::tool::{eval_tool, ToolMeasurements};
+use crate::kinematics::{rotation_vector, Chain, Frame, Twist};
 use crate::solve::Problem;
 use nalgebra::{Matrix3, Vector3};
 use std::ops::Range;
@@ -86,28 +87,39 @@ impl Problem for PoseProblem<'_> {
         want_jac: bool,
         sink: &mut crate::solve::BlockSink,
     ) {
-        let chain = self.chain.perturbed(&self.params, x);
-        let n = self.params.len();
-        let w = self.weight;
-        let mut tw = vec![Twist::default(); if want_jac { n } else { 0 }];
-        let mut jac = vec![0.0; if want_jac { 6 * n } else { 0 }];
-        for i in range {
-            let q = self.data.joints(i);
-            let f = if want_jac {
-                let f = chain.fk_jacobian(q, &self.params, &mut tw);
-                for (k, t) in tw.iter().enumerate() {
-                    for a in 0..3 {
-                        jac[a * n + k] = t.lin[a];
-                        jac[(3 + a) * n + k] = t.ang[a] * w;
-                    }
-                }
-                f
-            } else {
-                chain.fk(q)
-            };
-            let dp = f.p - self.data.p[i];
-            let dr = rotation_vector(&(f.r * self.data.r[i].transpose())) * w;
-            sink(i, &[dp.x, dp.y, dp.z, dr.x, dr.y, dr.z], &jac);
+        eval_tool(
+            self.chain,
+            &self.params,
+            self.data,
+            self.weight,
+            x,
+            range,
+            want_jac,
+            sink,
+        );
+    }
+}
+
+impl ToolMeasurements for Poses {
+    const ROWS: usize = 6;
+    fn len(&self) -> usize {
+        self.p.len()
+    }
+    fn joints(&self, i: usize) -> &[f64] {
+        Poses::joints(self, i)
+    }
+    fn residual(&self, i: usize, f: &Frame, w: f64, out: &mut [f64]) {
+        let dp = f.p - self.p[i];
+        let dr = rotation_vector(&(f.r * self.r[i].transpose())) * w;
+        out.copy_from_slice(&[dp.x, dp.y, dp.z, dr.x, dr.y, dr.z]);
+    }
+    fn jacobian(tw: &[Twist], w: f64, jac: &mut [f64]) {
+        let n = tw.len();
+        for (k, t) in tw.iter().enumerate() {
+            for a in 0..3 {
+                jac[a * n + k] = t.lin[a];
+                jac[(3 + a) * n + k] = t.ang[a] * w;
+            }
         }
     }
 }

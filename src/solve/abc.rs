@@ -1,6 +1,6 @@
 //! Artificial bee colony (Khanesar et al. section 2.4.3, steps a-h, after Karaboga and Basturk).
 
-use super::metaheuristic::{Bounds, Incumbent, Minimizer, Objective, Outcome};
+use super::metaheuristic::{Bounds, Incumbent, Minimizer, Objective, SearchOutcome};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -71,7 +71,7 @@ impl Minimizer for Abc {
         b: &Bounds,
         seed: u64,
         progress: &mut dyn FnMut(usize, f64),
-    ) -> Outcome {
+    ) -> SearchOutcome {
         let d = b.dim();
         let sn = self.sources.max(1);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);

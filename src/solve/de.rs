@@ -1,7 +1,7 @@
 //! Differential evolution, DE/best/1 with binomial crossover (Khanesar et al. eq. 12-14, after
 //! Mallipeddi and Suganthan).
 
-use super::metaheuristic::{argmin, Bounds, Incumbent, Minimizer, Objective, Outcome};
+use super::metaheuristic::{argmin, Bounds, Incumbent, Minimizer, Objective, SearchOutcome};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -57,7 +57,7 @@ impl Minimizer for De {
         b: &Bounds,
         seed: u64,
         progress: &mut dyn FnMut(usize, f64),
-    ) -> Outcome {
+    ) -> SearchOutcome {
         let d = b.dim();
         let n = self.population.max(2);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);

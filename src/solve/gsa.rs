@@ -1,6 +1,6 @@
 //! Gravitational search (Khanesar et al. eq. 19-27, after Rashedi et al.).
 
-use super::metaheuristic::{Bounds, Incumbent, Minimizer, Objective, Outcome};
+use super::metaheuristic::{Bounds, Incumbent, Minimizer, Objective, SearchOutcome};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -58,7 +58,7 @@ impl Minimizer for Gsa {
         b: &Bounds,
         seed: u64,
         progress: &mut dyn FnMut(usize, f64),
-    ) -> Outcome {
+    ) -> SearchOutcome {
         let d = b.dim();
         let n = self.population.max(1);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);

@@ -144,7 +144,7 @@ pub fn evaluate(f: &dyn Objective, xs: &[Vec<f64>]) -> Vec<f64> {
 
 /// The result of a derivative-free search.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Outcome {
+pub struct SearchOutcome {
     /// The best point found (in the box's coordinates).
     pub x: Vec<f64>,
     /// Its cost.
@@ -223,8 +223,8 @@ impl Incumbent {
     }
 
     /// The search's result after `iterations` iterations.
-    pub fn outcome(self, iterations: usize) -> Outcome {
-        Outcome {
+    pub fn outcome(self, iterations: usize) -> SearchOutcome {
+        SearchOutcome {
             x: self.x,
             cost: self.cost,
             history: self.history,
@@ -246,7 +246,7 @@ pub trait Minimizer {
         bounds: &Bounds,
         seed: u64,
         progress: &mut dyn FnMut(usize, f64),
-    ) -> Outcome;
+    ) -> SearchOutcome;
 }
 
 /// Run `solver` in the unit cube of `bounds` and map the answer back (the common entry point).
@@ -256,7 +256,7 @@ pub fn run_in_unit_cube(
     bounds: &Bounds,
     seed: u64,
     progress: &mut dyn FnMut(usize, f64),
-) -> Outcome {
+) -> SearchOutcome {
     let unit = Bounds {
         lo: vec![0.0; bounds.dim()],
         hi: vec![1.0; bounds.dim()],

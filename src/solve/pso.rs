@@ -1,6 +1,6 @@
 //! Particle swarm optimisation (Khanesar et al. eq. 15-18).
 
-use super::metaheuristic::{argmin, Bounds, Incumbent, Minimizer, Objective, Outcome};
+use super::metaheuristic::{argmin, Bounds, Incumbent, Minimizer, Objective, SearchOutcome};
 use crate::error::{Error, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -69,7 +69,7 @@ impl Minimizer for Pso {
         b: &Bounds,
         seed: u64,
         progress: &mut dyn FnMut(usize, f64),
-    ) -> Outcome {
+    ) -> SearchOutcome {
         let d = b.dim();
         let n = self.population.max(1);
         let width: Vec<f64> = (0..d).map(|j| b.hi[j] - b.lo[j]).collect();

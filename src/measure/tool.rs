@@ -1,0 +1,63 @@
+//! The residual loop every measured tool quantity shares (points, poses): perturb the chain by
+//! the free parameters, walk it once per measurement for the tool frame and, when asked, its
+//! derivative with respect to every free element (the closed form of `kinematics`), and let the
+//! kind write its residual `model - measured` and its Jacobian rows. A kind of tool measurement
+//! is a [`ToolMeasurements`] implementation: its data, its rows, its residual and its rows of the
+//! Jacobian.
+
+use crate::kinematics::{Chain, Frame, Twist};
+use crate::solve::BlockSink;
+use std::ops::Range;
+
+/// Measurements of the tool frame at known joints.
+pub trait ToolMeasurements: Sync {
+    /// Residual rows per measurement.
+    const ROWS: usize;
+    /// Number of measurements.
+    fn len(&self) -> usize;
+    /// True when empty.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Joints of measurement `i` (mm, rad).
+    fn joints(&self, i: usize) -> &[f64];
+    /// The residual `model - measured` of measurement `i` whose modelled tool frame is `f`, into
+    /// `out` (`ROWS` values); `weight` is the orientation weight (mm per rad) where the kind has
+    /// orientation rows.
+    fn residual(&self, i: usize, f: &Frame, weight: f64, out: &mut [f64]);
+    /// The Jacobian of the residual, row-major `ROWS x tw.len()`, from the tool twist of every
+    /// free element.
+    fn jacobian(tw: &[Twist], weight: f64, jac: &mut [f64]);
+}
+
+/// [`crate::solve::Problem::eval`] of tool measurements `data` for the chain elements `params`
+/// of `chain` offset by `x`: the blocks in `range`, with their Jacobian when `want_jac`.
+#[allow(clippy::too_many_arguments)]
+pub fn eval_tool<D: ToolMeasurements>(
+    chain: &Chain,
+    params: &[usize],
+    data: &D,
+    weight: f64,
+    x: &[f64],
+    range: Range<usize>,
+    want_jac: bool,
+    sink: &mut BlockSink,
+) {
+    let chain = chain.perturbed(params, x);
+    let n = params.len();
+    let mut tw = vec![Twist::default(); if want_jac { n } else { 0 }];
+    let mut jac = vec![0.0; if want_jac { D::ROWS * n } else { 0 }];
+    let mut r = vec![0.0; D::ROWS];
+    for i in range {
+        let q = data.joints(i);
+        let f = if want_jac {
+            let f = chain.fk_jacobian(q, params, &mut tw);
+            D::jacobian(&tw, weight, &mut jac);
+            f
+        } else {
+            chain.fk(q)
+        };
+        data.residual(i, &f, weight, &mut r);
+        sink(i, &r, &jac);
+    }
+}
