@@ -226,3 +226,125 @@ pub struct Comparison {
     /// Fraction the chosen set removes.
     pub explained: f64,
 }
+
+/// How the log was split, as the `[calibration]` table records it so that `evaluate` can report
+/// the held-out rows identify used (and warn when asked for another split).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SplitRecord {
+    /// Rows of the whole log (`log_rows`).
+    pub log_rows: usize,
+    /// The log's `set` column chose the split (`split = "set column"`).
+    pub set_column: bool,
+    /// `--train` fraction without a `set` column (`split = "random"` with `train_fraction` and
+    /// `seed`); `None`: every row fitted (`split = "all"`).
+    pub train: Option<f64>,
+    /// `--seed` of a random split.
+    pub seed: u64,
+}
+
+impl SplitRecord {
+    /// Write (or overwrite) the split keys of a `[calibration]` table.
+    pub fn write(&self, info: &mut toml::Table) {
+        info.insert("log_rows".into(), (self.log_rows as i64).into());
+        let split = match (self.set_column, self.train) {
+            (true, _) => "set column",
+            (false, None) => "all",
+            (false, Some(f)) => {
+                info.insert("train_fraction".into(), f.into());
+                info.insert("seed".into(), (self.seed as i64).into());
+                "random"
+            }
+        };
+        info.insert("split".into(), split.into());
+    }
+}
+
+/// The `[calibration]` table of a calibrated robot file, typed: where it came from (nominal
+/// robot file, log, measurement kind, solver), the training and held-out fit, the split, a touch
+/// log's planes, and the nominal value of every parameter the calibration changed
+/// (`[calibration.nominal]`, which lets `compensate` rebuild the controller's nominal model
+/// without `--nominal`). Written only by [`CalibrationRecord::to_table`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibrationRecord {
+    /// The nominal robot file (`robot`).
+    pub robot: String,
+    /// The log (`log`).
+    pub log: String,
+    /// The measurement kind (`measure`).
+    pub measure: MeasureKind,
+    /// The solver (`solver`).
+    pub solver: SolverKind,
+    /// The training fit (`count`, `rms_before`, `rms_after`).
+    pub fit: Fit,
+    /// The held-out fit (`test_count`, `test_rms_before`, `test_rms_after`).
+    pub test: Option<TestFit>,
+    /// The split.
+    pub split: SplitRecord,
+    /// A touch log's plane file (`plane_file`) and identified planes (`[calibration.planes]`,
+    /// per label `normal` and `offset`).
+    pub planes: Option<(String, Vec<crate::identify::touches::PlaneReport>)>,
+    /// The nominal value of every parameter the calibration changed (`[calibration.nominal]`).
+    pub nominal: toml::Table,
+}
+
+impl CalibrationRecord {
+    /// The record of `report`, fitted on `log` from the nominal robot `nominal` to `calibrated`,
+    /// split as `split`, with the plane file of a touch log.
+    pub fn new(
+        nominal: &crate::robot::Robot,
+        calibrated: &crate::robot::Robot,
+        log: &str,
+        report: &Report,
+        split: SplitRecord,
+        plane_file: Option<&str>,
+    ) -> CalibrationRecord {
+        CalibrationRecord {
+            robot: nominal.path.clone(),
+            log: log.to_string(),
+            measure: report.measure,
+            solver: report.solver,
+            fit: report.fit.clone(),
+            test: report.test.clone(),
+            split,
+            planes: plane_file.map(|f| (f.to_string(), report.planes.clone().unwrap_or_default())),
+            nominal: crate::robot::Robot::nominal_record(nominal, calibrated),
+        }
+    }
+
+    /// The `[calibration]` table.
+    pub fn to_table(&self) -> toml::Table {
+        let mut info = toml::Table::new();
+        info.insert("robot".into(), self.robot.clone().into());
+        info.insert("log".into(), self.log.clone().into());
+        info.insert(
+            "measure".into(),
+            format!("{:?}", self.measure).to_lowercase().into(),
+        );
+        info.insert("solver".into(), self.solver.name().into());
+        info.insert("count".into(), (self.fit.count as i64).into());
+        info.insert("rms_before".into(), self.fit.rms_before.into());
+        info.insert("rms_after".into(), self.fit.rms_after.into());
+        info.insert("nominal".into(), self.nominal.clone().into());
+        if let Some(t) = &self.test {
+            info.insert("test_count".into(), (t.count as i64).into());
+            info.insert("test_rms_before".into(), t.rms_before.into());
+            info.insert("test_rms_after".into(), t.rms_after.into());
+        }
+        if let Some((file, planes)) = &self.planes {
+            info.insert("plane_file".into(), file.clone().into());
+            let mut pt = toml::Table::new();
+            for p in planes {
+                let mut t = toml::Table::new();
+                t.insert(
+                    "normal".into(),
+                    toml::Value::Array(p.normal.iter().map(|v| (*v).into()).collect()),
+                );
+                t.insert("offset".into(), p.offset.into());
+                pt.insert(p.label.clone(), t.into());
+            }
+            info.insert("planes".into(), pt.into());
+        }
+        self.split.write(&mut info);
+        info
+    }
+}

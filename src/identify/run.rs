@@ -19,7 +19,8 @@
 use super::identifiability::{self, Observability, Unidentifiable};
 use super::lm::{column_scales, inverse_normal};
 use super::report::{
-    Comparison, Convergence, Correlation, Fit, ParameterEstimate, Report, Status, TestFit,
+    CalibrationRecord, Comparison, Convergence, Correlation, Fit, ParameterEstimate, Report,
+    SplitRecord, Status, TestFit,
 };
 use super::robust::{self, OutlierReport, RobustFit, RobustOptions};
 use super::solver::{Solution, SolverKind, SolverOptions};
@@ -1045,25 +1046,21 @@ pub fn identify(
             }
         }
     }
-    let mut info = calibration_record(
+    let split_record = SplitRecord {
+        log_rows: data.len(),
+        set_column: meta.sets.is_some(),
+        train: cfg.train,
+        seed: cfg.seed,
+    };
+    let info = CalibrationRecord::new(
         robot,
         &calibrated,
         &meta.source,
-        &format!("{:?}", report.measure).to_lowercase(),
         &report,
-    );
-    if let Some(t) = &report.test {
-        info.insert("test_count".into(), (t.count as i64).into());
-        info.insert("test_rms_before".into(), t.rms_before.into());
-        info.insert("test_rms_after".into(), t.rms_after.into());
-    }
-    record_split(
-        &mut info,
-        cfg.train,
-        cfg.seed,
-        meta.sets.is_some(),
-        data.len(),
-    );
+        split_record,
+        None,
+    )
+    .to_table();
     calibrated.calibration = Some(info);
     if cfg.robust.drop_outliers && !outlier_list.is_empty() {
         // Refit without them, on the same split.
@@ -1080,7 +1077,7 @@ pub fn identify(
         };
         let mut again = identify(robot, params, &data.subset(&keep), &meta2, &cfg2)?;
         if let Some(info) = again.calibrated.calibration.as_mut() {
-            record_split(info, cfg.train, cfg.seed, meta.sets.is_some(), data.len());
+            split_record.write(info);
         }
         let r = &mut again.report;
         r.outliers.dropped = report.outliers.rows.clone();
@@ -1236,54 +1233,8 @@ pub fn summary(r: &Report, robot: &Robot) -> String {
     for w in &r.warnings {
         s.push_str(&format!("warning: {w}\n"));
     }
+    if r.planes.is_some() {
+        s.push_str(&super::touches::plane_summary(r, robot));
+    }
     s
-}
-
-/// Record in a `[calibration]` table how the log was split: `split = "set column"`, `"all"`, or
-/// `"random"` with `train_fraction` and `seed`, and the log's row count `log_rows`, so that `evaluate` can report the held-out rows
-/// identify used (and warn when asked for another split).
-pub fn record_split(
-    info: &mut toml::Table,
-    train: Option<f64>,
-    seed: u64,
-    has_sets: bool,
-    rows: usize,
-) {
-    info.insert("log_rows".into(), (rows as i64).into());
-    let split = match (has_sets, train) {
-        (true, _) => "set column",
-        (false, None) => "all",
-        (false, Some(f)) => {
-            info.insert("train_fraction".into(), f.into());
-            info.insert("seed".into(), (seed as i64).into());
-            "random"
-        }
-    };
-    info.insert("split".into(), split.into());
-}
-
-/// The `[calibration]` table of a calibrated robot file: where it came from (nominal robot file,
-/// log, measurement kind, solver), the training fit, and the nominal value of every parameter the
-/// calibration changed (`[calibration.nominal]`, which lets `compensate` rebuild the controller's
-/// nominal model without `--nominal`).
-pub(crate) fn calibration_record(
-    nominal: &Robot,
-    calibrated: &Robot,
-    log: &str,
-    measure: &str,
-    report: &Report,
-) -> toml::Table {
-    let mut info = toml::Table::new();
-    info.insert("robot".into(), nominal.path.clone().into());
-    info.insert("log".into(), log.into());
-    info.insert("measure".into(), measure.into());
-    info.insert("solver".into(), report.solver.name().into());
-    info.insert("count".into(), (report.fit.count as i64).into());
-    info.insert("rms_before".into(), report.fit.rms_before.into());
-    info.insert("rms_after".into(), report.fit.rms_after.into());
-    info.insert(
-        "nominal".into(),
-        Robot::nominal_record(nominal, calibrated).into(),
-    );
-    info
 }

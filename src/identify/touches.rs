@@ -14,7 +14,9 @@
 //!    touches) and after (the calibrated robot against the identified planes), on the training
 //!    and the held-out touches.
 
-use super::report::{Correlation, Fit, ParameterEstimate, Report, Status, TestFit};
+use super::report::{
+    CalibrationRecord, Correlation, Fit, ParameterEstimate, Report, SplitRecord, Status, TestFit,
+};
 use super::run::{self, BaseMode, MeasureKind, Outcome};
 use crate::error::{Error, Location, Result};
 use crate::kinematics::Chain;
@@ -495,29 +497,23 @@ pub fn identify_planes(
         campaigns: None,
         ladder: None,
     };
-    let mut summary = run::summary(&report, robot);
-    summary.push_str(&plane_summary(&report, robot));
+    let summary = run::summary(&report, robot);
     let mut calibrated = calibrated_vals;
-    let mut info = run::calibration_record(robot, &calibrated, &meta.source, "planes", &report);
-    info.insert("plane_file".into(), planes.source.clone().into());
-    let mut pt = toml::Table::new();
-    for p in report.planes.as_ref().expect("planes") {
-        let mut t = toml::Table::new();
-        t.insert(
-            "normal".into(),
-            toml::Value::Array(p.normal.iter().map(|v| (*v).into()).collect()),
-        );
-        t.insert("offset".into(), p.offset.into());
-        pt.insert(p.label.clone(), t.into());
-    }
-    info.insert("planes".into(), pt.into());
-    run::record_split(
-        &mut info,
-        cfg.train,
-        cfg.seed,
-        meta.sets.is_some(),
-        touches.len(),
-    );
+    let split_record = SplitRecord {
+        log_rows: touches.len(),
+        set_column: meta.sets.is_some(),
+        train: cfg.train,
+        seed: cfg.seed,
+    };
+    let info = CalibrationRecord::new(
+        robot,
+        &calibrated,
+        &meta.source,
+        &report,
+        split_record,
+        Some(&planes.source),
+    )
+    .to_table();
     calibrated.calibration = Some(info);
     if cfg.robust.drop_outliers && !outlier_list.is_empty() {
         // Refit without them, on the same split.
@@ -534,20 +530,13 @@ pub fn identify_planes(
         };
         let mut again = identify_planes(robot, params, planes, &fewer, &cfg2)?;
         if let Some(info) = again.calibrated.calibration.as_mut() {
-            run::record_split(
-                info,
-                cfg.train,
-                cfg.seed,
-                meta.sets.is_some(),
-                touches.len(),
-            );
+            split_record.write(info);
         }
         let r = &mut again.report;
         r.outliers.dropped = report.outliers.rows.clone();
         r.warnings
             .push(robust::dropped_warning(&r.outliers.dropped, &meta.source));
         again.summary = run::summary(r, robot);
-        again.summary.push_str(&plane_summary(r, robot));
         return Ok(again);
     }
     Ok(Outcome {
@@ -577,7 +566,8 @@ fn duplicate_touch(t: &Touches) -> Option<(usize, usize)> {
 }
 
 /// Per-plane lines of the summary.
-fn plane_summary(r: &Report, robot: &Robot) -> String {
+/// The per-plane lines of a touch run's summary ([`run::summary`] appends them).
+pub(crate) fn plane_summary(r: &Report, robot: &Robot) -> String {
     let lu = robot.units.length.name();
     let dl = robot.units.decimals(crate::units::Quantity::Length, 6);
     let mut s =
