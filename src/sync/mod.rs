@@ -422,6 +422,7 @@ struct Cursor<'a> {
     t: &'a [f64],
     p: &'a [Vector3<f64>],
     i: usize,
+    per_step: f64,
 }
 
 /// The segment `i` of increasing times `t` (at least two) that a forward walk from sample 0
@@ -430,11 +431,12 @@ struct Cursor<'a> {
 /// uniform stream would have `x`, not below `prev`, steps back while past `x` and forward as the
 /// plain walk does. A uniform stream takes a step or two per query instead of a walk over every
 /// sample in between (the offset search makes about 20 million queries).
-fn locate(t: &[f64], x: f64, prev: usize) -> usize {
+/// `per_step` is the number of samples per unit of time, [`samples_per_time`] (the guess only
+/// decides where the walk starts, not where it stops).
+fn locate(t: &[f64], x: f64, prev: usize, per_step: f64) -> usize {
     let n = t.len();
     let last = n.saturating_sub(2);
-    let step = (t[n - 1] - t[0]) / (n - 1) as f64;
-    let guess = ((x - t[0]) / step).floor();
+    let guess = (x - t[0]) * per_step;
     let mut i = if guess.is_finite() && guess > 0.0 {
         (guess as usize).min(last)
     } else {
@@ -450,13 +452,24 @@ fn locate(t: &[f64], x: f64, prev: usize) -> usize {
     i
 }
 
+/// Samples per unit of time of a uniform stream with the span and length of `t`.
+fn samples_per_time(t: &[f64]) -> f64 {
+    let n = t.len();
+    (n.saturating_sub(1)) as f64 / (t[n - 1] - t[0])
+}
+
 impl<'a> Cursor<'a> {
     fn new(t: &'a [f64], p: &'a [Vector3<f64>]) -> Self {
-        Cursor { t, p, i: 0 }
+        Cursor {
+            t,
+            p,
+            i: 0,
+            per_step: samples_per_time(t),
+        }
     }
     /// Value at `x`, which must be within `[t[0], t[last]]` and not below the previous query.
     fn at(&mut self, x: f64) -> Vector3<f64> {
-        self.i = locate(self.t, x, self.i);
+        self.i = locate(self.t, x, self.i, self.per_step);
         let (t0, t1) = (self.t[self.i], self.t[self.i + 1]);
         let u = ((x - t0) / (t1 - t0)).clamp(0.0, 1.0);
         self.p[self.i] * (1.0 - u) + self.p[self.i + 1] * u
@@ -483,8 +496,17 @@ fn match_cost(
     jp: &[Vector3<f64>],
 ) -> (f64, usize) {
     let (lo, hi) = (jt[0], jt[jt.len() - 1]);
-    let mut before = Cursor::new(jt, jp);
-    let mut after = Cursor::new(jt, jp);
+    // The nominal point at every tracker time that falls inside the joint stream, interpolated
+    // once (a sample's neighbours are also its neighbours' neighbours); the value at a time
+    // does not depend on the queries before it.
+    let mut cursor = Cursor::new(jt, jp);
+    let shifted: Vec<Option<Vector3<f64>>> = tt
+        .iter()
+        .map(|&t| {
+            let x = t - offset;
+            (x >= lo && x <= hi).then(|| cursor.at(x))
+        })
+        .collect();
     let mut sum = 0.0;
     let mut n = 0;
     for &(k, s) in ts {
@@ -492,7 +514,10 @@ fn match_cost(
         if a < lo || b > hi {
             continue;
         }
-        let m = (after.at(b) - before.at(a)).norm() / (tt[k + 1] - tt[k - 1]);
+        let (Some(pa), Some(pb)) = (shifted[k - 1], shifted[k + 1]) else {
+            continue;
+        };
+        let m = (pb - pa).norm() / (tt[k + 1] - tt[k - 1]);
         sum += (s - m) * (s - m);
         n += 1;
     }
@@ -701,7 +726,7 @@ fn joints_at(joints: &JointStream, x: f64, seg: &mut usize, out: &mut [f64]) {
     if *seg + 1 >= t.len() || t[*seg] > x {
         *seg = 0;
     }
-    *seg = locate(t, x, *seg);
+    *seg = locate(t, x, *seg, samples_per_time(t));
     let (a, b) = (*seg, *seg + 1);
     let w = ((x - t[a]) / (t[b] - t[a])).clamp(0.0, 1.0);
     for (o, (qa, qb)) in out
@@ -810,17 +835,25 @@ pub fn estimate_offset_by_motion(
 fn speed_pairs(joints: &JointStream, tt: &[f64], ts: &[(usize, f64)], o: f64) -> Vec<(f64, f64)> {
     let jt = &joints.t;
     let (lo, hi) = (jt[0], jt[jt.len() - 1]);
-    let (mut sa, mut sb) = (0usize, 0usize);
-    let (mut qa, mut qb) = (vec![0.0; joints.dof], vec![0.0; joints.dof]);
+    // The joints at every tracker time inside the joint stream, interpolated once (as in
+    // `match_cost`).
+    let dof = joints.dof;
+    let mut seg = 0usize;
+    let mut q = vec![0.0; tt.len() * dof];
+    for (j, &t) in tt.iter().enumerate() {
+        let x = t - o;
+        if x >= lo && x <= hi {
+            joints_at(joints, x, &mut seg, &mut q[j * dof..(j + 1) * dof]);
+        }
+    }
     let mut pairs = Vec::with_capacity(ts.len());
     for &(k, s) in ts {
         let (a, b) = (tt[k - 1] - o, tt[k + 1] - o);
         if a < lo || b > hi {
             continue;
         }
-        joints_at(joints, a, &mut sa, &mut qa);
-        joints_at(joints, b, &mut sb, &mut qb);
-        let d: f64 = qa.iter().zip(&qb).map(|(x, y)| (y - x) * (y - x)).sum();
+        let (qa, qb) = (&q[(k - 1) * dof..k * dof], &q[(k + 1) * dof..(k + 2) * dof]);
+        let d: f64 = qa.iter().zip(qb).map(|(x, y)| (y - x) * (y - x)).sum();
         pairs.push((s, d.sqrt() / (b - a)));
     }
     pairs
