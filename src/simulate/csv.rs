@@ -139,24 +139,39 @@ fn write_rounded(out: &mut String, s: &str, decimals: i32) -> bool {
             len -= 1;
         }
     }
-    if neg {
-        out.push('-');
-    }
-    let digit = |d: u8| char::from(b'0' + d);
-    if point <= 0 {
-        out.push_str("0.");
-        for _ in 0..-point {
-            out.push('0');
+    // The text is built on the stack and appended at once.
+    let mut text = [0u8; 64];
+    let mut w = 0;
+    let mut put = |b: u8| {
+        if w < text.len() {
+            text[w] = b;
         }
-        out.extend(digits[..len].iter().map(|d| digit(*d)));
+        w += 1;
+    };
+    if neg {
+        put(b'-');
+    }
+    if point <= 0 {
+        put(b'0');
+        put(b'.');
+        for _ in 0..-point {
+            put(b'0');
+        }
+        for d in &digits[..len] {
+            put(b'0' + d);
+        }
     } else {
         let p = point as usize;
         for (i, d) in digits.iter().enumerate().take(p.max(len)) {
             if i == p {
-                out.push('.');
+                put(b'.');
             }
-            out.push(if i < len { digit(*d) } else { '0' });
+            put(if i < len { b'0' + d } else { b'0' });
         }
+    }
+    match std::str::from_utf8(&text[..w.min(text.len())]) {
+        Ok(t) if w <= text.len() => out.push_str(t),
+        _ => return false,
     }
     true
 }
