@@ -357,8 +357,11 @@ pub fn parse_table(text: &str, name: &str, spec: &TableSpec) -> Result<Table> {
             "decimal commas need a ';' or tab separator, but this log is comma-separated",
         ));
     }
+    // Flexible: a row with the wrong number of fields is refused by `read_rows`, which knows
+    // its line (the csv reader does not count comment lines).
     let mut rdr = csv::ReaderBuilder::new()
         .has_headers(true)
+        .flexible(true)
         .delimiter(delimiter)
         .trim(csv::Trim::All)
         .comment(Some(b'#'))
@@ -509,7 +512,7 @@ pub fn parse_table(text: &str, name: &str, spec: &TableSpec) -> Result<Table> {
                                 .has_headers(false)
                                 .flexible(true)
                                 .from_reader(piece.as_bytes());
-                            read_rows(rdr, base, ctx)
+                            read_rows(rdr, piece.as_bytes(), base, ctx)
                         })
                     })
                     .collect();
@@ -530,7 +533,7 @@ pub fn parse_table(text: &str, name: &str, spec: &TableSpec) -> Result<Table> {
             }
             all
         }
-        None => read_rows(rdr, 0, &ctx)?,
+        None => read_rows(rdr, text.as_bytes(), 0, &ctx)?,
     };
     let numeric = &mut rows.numeric;
     let lines = &rows.lines;
@@ -685,10 +688,18 @@ fn split_lines(text: &str, parts: usize) -> Vec<&str> {
     pieces
 }
 
-/// Read every row of `rdr` (positioned after the header; its line numbers count from
-/// `line_base`), checking each as [`parse_table`] documents. Fields are read as bytes and
-/// parsed in place: no field is copied unless it is a text column or the raw rows are kept.
-fn read_rows(mut rdr: csv::Reader<&[u8]>, line_base: u64, ctx: &RowContext) -> Result<Rows> {
+/// Read every row of `rdr`, a reader of `body` positioned after the header, checking each as
+/// [`parse_table`] documents; `body` starts after line `line_base` of the log. A row's line is
+/// counted from the line ends before it, comment lines included (the csv reader's own count
+/// leaves them out). Fields are read as bytes and parsed in place: no field is copied unless
+/// it is a text column or the raw rows are kept.
+fn read_rows(
+    mut rdr: csv::Reader<&[u8]>,
+    body: &[u8],
+    line_base: u64,
+    ctx: &RowContext,
+) -> Result<Rows> {
+    let (mut counted_to, mut line_at) = (0usize, 1u64);
     let name = ctx.name;
     let headers = ctx.headers;
     let mut numbers = NumberReader::new(ctx.decimal, ctx.delimiter);
@@ -705,7 +716,24 @@ fn read_rows(mut rdr: csv::Reader<&[u8]>, line_base: u64, ctx: &RowContext) -> R
             Ok(true) => {}
             Err(e) => return Err(csv_error(&e, name)),
         }
-        let line = line_base + rec.position().map_or(0, |p| p.line());
+        // The reader's position is where it began, before the comment and empty lines it
+        // skipped: the row starts after them.
+        let mut start = rec
+            .position()
+            .map_or(counted_to, |p| p.byte() as usize)
+            .clamp(counted_to, body.len());
+        while start < body.len() && (body[start] == b'#' || body[start] == b'\n') {
+            start += body[start..]
+                .iter()
+                .position(|b| *b == b'\n')
+                .map_or(body.len() - start, |n| n + 1);
+        }
+        line_at += body[counted_to..start]
+            .iter()
+            .filter(|b| **b == b'\n')
+            .count() as u64;
+        counted_to = start;
+        let line = line_base + line_at;
         // A reader of the whole log refuses a wrong field count before it skips a blank line.
         // (a whitespace-only line is one field: blank only in a one-column log).
         if rec.len() != headers.len() {
@@ -854,6 +882,70 @@ mod tests {
         assert_eq!(t.text_col("id").unwrap(), &["a", "b"]);
         assert_eq!(t.lines, vec![2, 3]);
         assert_eq!(t.joint_columns(), 2);
+    }
+
+    #[test]
+    fn a_large_log_read_in_pieces_is_read_as_one() {
+        // Over PARALLEL_BYTES, with a comment, a blank line and text columns in the body.
+        let mut text = String::from("# a comment\nid,q1,q2,x\n");
+        let mut expect = Vec::new();
+        let mut line = 2u64;
+        let mut i = 0u64;
+        while text.len() < PARALLEL_BYTES + (1 << 20) {
+            line += 1;
+            if i % 50_000 == 7 && expect.last().is_some_and(|e: &(u64, f64)| e.0 + 1 == line) {
+                text.push_str("# note\n");
+                continue;
+            }
+            if i % 70_000 == 9 {
+                text.push('\n');
+                i += 1;
+                continue;
+            }
+            let v = i as f64 * 0.001 - 17.25;
+            text.push_str(&format!("r{i}, {v},{},{}\n", -v, i));
+            expect.push((line, v));
+            i += 1;
+        }
+        let spec = TableSpec::required(&["q1", "q2"])
+            .optional(&["x"])
+            .text(&["id"]);
+        let t = parse_table(&text, "big.csv", &spec).unwrap();
+        assert_eq!(t.len(), expect.len());
+        for (k, (line, v)) in expect.iter().enumerate() {
+            assert_eq!(
+                (t.lines[k], t.col("q1")[k], t.col("q2")[k]),
+                (*line, *v, -v)
+            );
+        }
+        assert_eq!(
+            t.text_col("id").unwrap()[expect.len() - 1],
+            format!("r{}", i - 1)
+        );
+        // Errors in both halves: the first in file order is reported, with its line.
+        let lines: Vec<&str> = text.lines().collect();
+        let late = lines.len() * 3 / 4;
+        let early = lines.len() / 3;
+        for bad in [vec![late], vec![early, late]] {
+            let mut t = lines.clone();
+            for &b in &bad {
+                t[b] = "x,abc,1,2";
+            }
+            let e = parse_table(&(t.join("\n") + "\n"), "big.csv", &spec)
+                .unwrap_err()
+                .to_string();
+            assert!(e.starts_with(&format!("big.csv:{} ", bad[0] + 1)), "{e}");
+            let mut t = lines.clone();
+            t[bad[0]] = "x,1,2";
+            let e = parse_table(&(t.join("\n") + "\n"), "big.csv", &spec)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.starts_with(&format!("big.csv:{}:", bad[0] + 1))
+                    && e.contains("expected 4 fields"),
+                "{e}"
+            );
+        }
     }
 
     #[test]
