@@ -282,6 +282,34 @@ fn known_masses_give_one_compliance_per_joint_the_weighted_sum_of_the_lumped_one
                 j + 1
             );
         }
+    } // Tilts likewise: one coefficient per joint and axis, the weighted sum of the lumped ones.
+    let spec = ModelSpec::parse("tilt").unwrap();
+    let a = ErrorModel::build(&massed, &spec, &ranges).unwrap();
+    let b = ErrorModel::build(&lumped, &spec, &ranges).unwrap();
+    let names: Vec<&str> = a.terms.iter().map(|t| t.name.as_str()).collect();
+    assert_eq!(names[..4], ["t1x", "t1y", "t2x", "t2y"]);
+    assert_eq!(names.len(), 12);
+    for q in configs(10, 5) {
+        a.basis(&q, &mut ba);
+        b.basis(&q, &mut bb);
+        for &(i, tau) in &ba {
+            let head = &a.terms[i].name;
+            let want: f64 = bb
+                .iter()
+                .filter(|(k, _)| b.terms[*k].name.starts_with(&format!("{head}.")))
+                .map(|&(k, v)| {
+                    let m = match b.terms[k].name.rsplit('.').next().unwrap() {
+                        "tool" => 1.5,
+                        mk => kg[mk[1..].parse::<usize>().unwrap() - 1],
+                    };
+                    m * v
+                })
+                .sum();
+            assert!(
+                (tau - want).abs() < 1e-9 * (1.0 + want.abs()),
+                "{head}: {tau} vs {want}"
+            );
+        }
     }
 }
 
@@ -370,4 +398,61 @@ alpha = 0.0
     assert!((tool.p - want).norm() < 1e-9, "{} vs {}", tool.p, want);
     // Tilts do not touch the joint variables.
     assert_eq!(model.effective(&q), q.to_vec());
+}
+
+#[test]
+fn tilt_jacobians_on_ets_mdh_and_prismatic_joints_match_central_differences() {
+    // A joint about y (ets), an MDH joint, a prismatic joint: tilts about the two axes each
+    // joint does not move about (x and z for the ry joint), and on the prismatic joint too.
+    let text = r#"
+name = "mixed"
+[units]
+length = "mm"
+angle = "deg"
+[[joint]]
+convention = "ets"
+chain = "tz(300) ry(q) tx(250)"
+[[joint]]
+convention = "mdh"
+a = 200.0
+d = 40.0
+alpha = 90.0
+theta = 10.0
+[[joint]]
+type = "prismatic"
+a = 30.0
+d = 100.0
+alpha = -90.0
+[tool]
+xyz = [20.0, 10.0, 80.0]
+"#;
+    let robot = Robot::from_toml_str(text, "mixed.toml").unwrap();
+    let spec = ModelSpec::parse("compliance+tilt").unwrap();
+    let mut model = ErrorModel::build(&robot, &spec, &[[0.0, 0.0]; 3]).unwrap();
+    let names: Vec<&str> = model.terms.iter().map(|t| t.name.as_str()).collect();
+    assert!(
+        names.contains(&"t1x.tool") && names.contains(&"t1z.tool"),
+        "{names:?}"
+    );
+    assert!(!names.iter().any(|n| n.starts_with("t1y")), "{names:?}");
+    assert!(names.contains(&"t3y.m3"), "{names:?}");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    for c in model.coef.iter_mut() {
+        *c = rng.gen_range(-1e-3..1e-3);
+    }
+    let kin = Kinematics {
+        chain: robot.chain(),
+        model: Some(model.clone()),
+    };
+    let mut poses = Poses::new(3);
+    for _ in 0..20 {
+        let q = [
+            rng.gen_range(-1.5..1.5),
+            rng.gen_range(-1.5..1.5),
+            rng.gen_range(-50.0..50.0),
+        ];
+        let f = kin.fk(&q);
+        poses.push(&q, f.p, f.r);
+    }
+    check_jacobian(&Measurements::Poses(poses), &robot, &model);
 }
