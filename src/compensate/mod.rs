@@ -303,9 +303,10 @@ impl Compensator {
     /// the start in `q`: the calibrated chain's inverse kinematics gives the effective joints
     /// `q_eff`, and the commands are the fixed point `q_cmd = q_eff - dq(q_cmd)`
     /// ([`crate::model::ErrorModel::commanded`]). With link tilts, the tilts at `q_cmd` are turned
-    /// into the chain and both solved again until `q_cmd` settles (the tilts change by
-    /// microradians with the commands, so two or three passes). Returns the solve's remaining
-    /// error, replaced by where the commands really arrive, and whether the inverse converged.
+    /// into the chain and both solved again until `q_cmd` settles to 1e-12 (a contraction: the
+    /// tilts change far less than the commands; at most [`TILT_PASSES`]). Returns the solve's
+    /// remaining error, replaced by where the commands really arrive, and whether the inverse
+    /// converged.
     fn solve_with_model(&mut self, target: &Frame, q: &mut [f64]) -> (Reached, bool) {
         let mut r = self.track(false, target, q);
         let Some(m) = self.model.take() else {
