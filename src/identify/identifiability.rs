@@ -70,11 +70,11 @@ pub fn analyse(
     measurements: usize,
     tolerance: f64,
 ) -> Analysis {
-    let (m, n) = jac.shape();
-    let norms: Vec<f64> = (0..n).map(|c| jac.column(c).norm()).collect();
-    let max_norm = norms.iter().cloned().fold(0.0, f64::max);
-    // The Gram matrix of the unit-scaled columns, once, for wide Jacobians (see [`WIDE`]).
-    let gram = (n > WIDE).then(|| {
+    let rank = rank(jac, names, priority, tolerance);
+    let norms = column_norms(jac);
+    // The Gram matrix of the unit-scaled columns for wide Jacobians (see [`WIDE`]).
+    let gram = (jac.ncols() > WIDE).then(|| {
+        let n = jac.ncols();
         let mut g = jac.tr_mul(jac);
         for a in 0..n {
             for b in 0..n {
@@ -84,7 +84,44 @@ pub fn analyse(
         }
         g
     });
+    let (sv, cond, obs) = indices(jac, gram.as_ref(), &norms, &rank.identifiable, measurements);
+    Analysis {
+        identifiable: rank.identifiable,
+        unidentifiable: rank.unidentifiable,
+        singular_values: sv,
+        condition_number: cond,
+        observability: obs,
+    }
+}
+
+/// The identifiable and unidentifiable parameters of an [`Analysis`], without its singular
+/// values (what `identify` needs before it solves).
+#[derive(Debug, Clone)]
+pub struct Rank {
+    /// Positions (in the analysed list) of the identifiable parameters, in list order.
+    pub identifiable: Vec<usize>,
+    /// The parameters held at nominal, with the reason.
+    pub unidentifiable: Vec<Unidentifiable>,
+}
+
+fn column_norms(jac: &DMatrix<f64>) -> Vec<f64> {
+    (0..jac.ncols()).map(|c| jac.column(c).norm()).collect()
+}
+
+/// The rank-revealing Gram-Schmidt QR of the module documentation (modified Gram-Schmidt applied
+/// twice, "twice is enough": Giraud, Langou and Rozloznik 2005), in `priority` order.
+///
+/// The projections of every column onto the orthonormal basis are kept as the upper-triangular
+/// factor `R` of `A_kept = Q R`. A dependent column `c` is then `Q d` up to its small residual,
+/// `d` its projections, so its least-squares combination of the kept columns is `R^-1 d`: one
+/// triangular solve per dependent column instead of a factorisation of the kept columns each time.
+pub fn rank(jac: &DMatrix<f64>, names: &[String], priority: &[usize], tolerance: f64) -> Rank {
+    let m = jac.nrows();
+    let norms = column_norms(jac);
+    let max_norm = norms.iter().cloned().fold(0.0, f64::max);
     let mut basis: Vec<DVector<f64>> = Vec::new(); // orthonormal
+                                                   // Column k of R: the projections of kept column k on basis vectors 0..k, then its residual.
+    let mut r_cols: Vec<Vec<f64>> = Vec::new();
     let mut kept: Vec<usize> = Vec::new();
     let mut unident = Vec::new();
     for &c in priority {
@@ -97,74 +134,60 @@ pub fn analyse(
             continue;
         }
         let mut v: DVector<f64> = jac.column(c) / norms[c];
+        let mut proj = vec![0.0; basis.len()];
         for _ in 0..2 {
-            for b in &basis {
+            for (b, p) in basis.iter().zip(proj.iter_mut()) {
                 let d = b.dot(&v);
                 v.axpy(-d, b, 1.0);
+                *p += d;
             }
         }
         let res = v.norm();
         if res > tolerance && m > kept.len() {
             basis.push(v / res);
+            proj.push(res);
+            r_cols.push(proj);
             kept.push(c);
         } else {
             unident.push(Unidentifiable {
                 index: c,
                 name: names[c].clone(),
-                why: explain(jac, gram.as_ref(), &norms, &kept, c, names),
+                why: explain(&r_cols, &proj, &kept, names),
             });
         }
     }
     kept.sort_unstable();
     unident.sort_by_key(|u| u.index);
-    let (sv, cond, obs) = indices(jac, gram.as_ref(), &norms, &kept, measurements);
-    Analysis {
+    Rank {
         identifiable: kept,
         unidentifiable: unident,
-        singular_values: sv,
-        condition_number: cond,
-        observability: obs,
     }
 }
 
-/// Above this many columns (models with map terms) dependent columns are explained and singular
-/// values computed from the Gram matrix `A^T A` instead of the tall SVD of `A`.
+/// Above this many columns (models with map terms) singular values are computed from the Gram
+/// matrix `A^T A` instead of the tall SVD of `A`.
 const WIDE: usize = 100;
 
-/// Name the kept columns that a dependent column is made of.
-fn explain(
-    jac: &DMatrix<f64>,
-    gram: Option<&DMatrix<f64>>,
-    norms: &[f64],
-    kept: &[usize],
-    c: usize,
-    names: &[String],
-) -> String {
+/// Name the kept columns that a dependent column is made of: its least-squares combination
+/// `R^-1 d` of the kept columns (`r_cols` the columns of `R`, `d` the column's projections on
+/// the basis, both from [`rank`]).
+fn explain(r_cols: &[Vec<f64>], d: &[f64], kept: &[usize], names: &[String]) -> String {
     if kept.is_empty() {
         return "not enough measurements".into();
     }
-    // The least-squares combination from the (small) normal equations when the Jacobian has many
-    // columns (error-model terms): the same names at a fraction of the cost of the tall SVD.
-    let solved = match gram {
-        Some(g) => {
-            let ata = DMatrix::from_fn(kept.len(), kept.len(), |i, j| g[(kept[i], kept[j])]);
-            let atb = DVector::from_fn(kept.len(), |i, _| g[(kept[i], c)]);
-            ata.svd(true, true).solve(&atb, 1e-12)
+    // Back substitution: R is upper triangular with the (positive) residuals on its diagonal.
+    let k = kept.len();
+    let mut coef = d.to_vec();
+    for j in (0..k).rev() {
+        coef[j] /= r_cols[j][j];
+        let cj = coef[j];
+        for (i, r) in r_cols[j][..j].iter().enumerate() {
+            coef[i] -= r * cj;
         }
-        None => {
-            let m = jac.nrows();
-            let mut a = DMatrix::zeros(m, kept.len());
-            for (k, &col) in kept.iter().enumerate() {
-                a.set_column(k, &(jac.column(col) / norms[col]));
-            }
-            let b: DVector<f64> = jac.column(c) / norms[c];
-            a.svd(true, true).solve(&b, 1e-12)
-        }
-    };
-    let coef = match solved {
-        Ok(x) => x,
-        Err(_) => return "depends on the other parameters".into(),
-    };
+    }
+    if coef.iter().any(|v| !v.is_finite()) {
+        return "depends on the other parameters".into();
+    }
     let maxc = coef.iter().map(|v| v.abs()).fold(0.0, f64::max);
     let mut parts: Vec<(f64, usize)> = coef
         .iter()
@@ -277,6 +300,19 @@ pub fn correlated_pairs(
 /// sampled evenly (the rank structure depends on the spread of configurations, not their number).
 pub const MAX_ANALYSIS_BLOCKS: usize = 5000;
 
+/// The stacked, sampled Jacobian of a problem and its parameter names and priority order.
+fn sampled_jacobian(
+    problem: &dyn super::Problem,
+    x: &[f64],
+    params: &[crate::robot::Param],
+) -> (DMatrix<f64>, Vec<String>, Vec<usize>, usize) {
+    let sample = super::sample_blocks(problem.blocks(), MAX_ANALYSIS_BLOCKS);
+    let (jac, _) = super::stacked(problem, x, Some(&sample));
+    let names: Vec<String> = params.iter().map(|p| p.name.clone()).collect();
+    let groups: Vec<_> = params.iter().map(|p| p.group).collect();
+    (jac, names, priority(&groups), sample.len())
+}
+
 /// Analyse the identifiability of a [`super::Problem`] at `x`, whose parameters are `params`.
 pub fn analyse_problem(
     problem: &dyn super::Problem,
@@ -284,9 +320,17 @@ pub fn analyse_problem(
     params: &[crate::robot::Param],
     tolerance: f64,
 ) -> Analysis {
-    let sample = super::sample_blocks(problem.blocks(), MAX_ANALYSIS_BLOCKS);
-    let (jac, _) = super::stacked(problem, x, Some(&sample));
-    let names: Vec<String> = params.iter().map(|p| p.name.clone()).collect();
-    let groups: Vec<_> = params.iter().map(|p| p.group).collect();
-    analyse(&jac, &names, &priority(&groups), sample.len(), tolerance)
+    let (jac, names, order, m) = sampled_jacobian(problem, x, params);
+    analyse(&jac, &names, &order, m, tolerance)
+}
+
+/// The [`rank`] of a [`super::Problem`] at `x`: [`analyse_problem`] without the singular values.
+pub fn rank_problem(
+    problem: &dyn super::Problem,
+    x: &[f64],
+    params: &[crate::robot::Param],
+    tolerance: f64,
+) -> Rank {
+    let (jac, names, order, _) = sampled_jacobian(problem, x, params);
+    rank(&jac, &names, &order, tolerance)
 }

@@ -91,11 +91,15 @@ impl Problem for Sampled<'_> {
         self.inner.max_rows()
     }
     fn eval(&self, x: &[f64], range: Range<usize>, want_jac: bool, sink: &mut BlockSink) {
-        for i in range {
-            let b = self.blocks[i];
-            self.inner
-                .eval(x, b..b + 1, want_jac, &mut |_, r, j| sink(i, r, j));
-        }
+        let start = range.start;
+        self.inner
+            .eval_list(x, &self.blocks[range], want_jac, &mut |i, r, j| {
+                sink(start + i, r, j)
+            });
+    }
+    fn eval_list(&self, x: &[f64], blocks: &[usize], want_jac: bool, sink: &mut BlockSink) {
+        let inner: Vec<usize> = blocks.iter().map(|&i| self.blocks[i]).collect();
+        self.inner.eval_list(x, &inner, want_jac, sink);
     }
 }
 

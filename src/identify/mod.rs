@@ -41,6 +41,14 @@ pub trait Problem: Sync {
     /// Evaluate the blocks in `range` at parameters `x`, calling `sink(block, r, jac)` for each,
     /// where `jac` is row-major `r.len() x dim()` (empty when `want_jac` is false).
     fn eval(&self, x: &[f64], range: Range<usize>, want_jac: bool, sink: &mut BlockSink);
+    /// Evaluate the blocks listed in `blocks`, in that order, calling `sink(i, r, jac)` with `i`
+    /// the position in the list. The same numbers as [`Problem::eval`] block by block (the
+    /// default); problems with a set-up cost per call (a chain to perturb) do it once here.
+    fn eval_list(&self, x: &[f64], blocks: &[usize], want_jac: bool, sink: &mut BlockSink) {
+        for (i, &b) in blocks.iter().enumerate() {
+            self.eval(x, b..b + 1, want_jac, &mut |_, r, j| sink(i, r, j));
+        }
+    }
 }
 
 /// `J^T J`, `J^T r` and the sum of squared residuals at one point.
@@ -56,11 +64,14 @@ pub struct Normal {
     pub rows: usize,
 }
 
-/// Threads to use for block evaluation.
+/// Threads to use for block evaluation (the machine's, at most 8; asked once per process).
 pub fn threads() -> usize {
-    std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .min(8)
+    static THREADS: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *THREADS.get_or_init(|| {
+        std::thread::available_parallelism()
+            .map_or(1, |n| n.get())
+            .min(8)
+    })
 }
 
 /// Split `0..n` into at most `parts` contiguous chunks.
@@ -128,19 +139,8 @@ pub fn normal_equations(problem: &dyn Problem, x: &[f64]) -> Normal {
         let mut ssr = 0.0;
         let mut rows = 0;
         problem.eval(x, range, true, &mut |_, r, jac| {
-            for (k, &rk) in r.iter().enumerate() {
-                let row = &jac[k * n..(k + 1) * n];
-                for a in 0..n {
-                    let ja = row[a];
-                    if ja == 0.0 {
-                        continue;
-                    }
-                    jtr[a] += ja * rk;
-                    let dst = &mut jtj[a * n..(a + 1) * n];
-                    for b in a..n {
-                        dst[b] += ja * row[b];
-                    }
-                }
+            accumulate(&mut jtj, &mut jtr, n, r, jac);
+            for &rk in r {
                 ssr += rk * rk;
             }
             rows += r.len();
@@ -173,6 +173,57 @@ pub fn normal_equations(problem: &dyn Problem, x: &[f64]) -> Normal {
     total
 }
 
+/// Add one block's rows to the upper triangle of `J^T J` (row-major, `n x n`) and to `J^T r`.
+///
+/// Every entry receives the products of the rows in row order, each row skipped where its
+/// factor is zero, so the sums are the same bytes as adding one row at a time; three rows at a
+/// time share one load and store of each entry of `J^T J` (a point block is one pass).
+fn accumulate(jtj: &mut [f64], jtr: &mut [f64], n: usize, r: &[f64], jac: &[f64]) {
+    for (rc, jc) in r.chunks(3).zip(jac.chunks(3 * n)) {
+        for a in 0..n {
+            let mut f = [0.0; 3];
+            let mut rows: [&[f64]; 3] = [&[]; 3];
+            let mut c = 0;
+            for (k, &rk) in rc.iter().enumerate() {
+                let row = &jc[k * n + a..(k + 1) * n];
+                let ja = row[0];
+                if ja != 0.0 {
+                    jtr[a] += ja * rk;
+                    f[c] = ja;
+                    rows[c] = row;
+                    c += 1;
+                }
+            }
+            let dst = &mut jtj[a * n + a..(a + 1) * n];
+            match c {
+                0 => {}
+                1 => {
+                    for (d, x) in dst.iter_mut().zip(rows[0]) {
+                        *d += f[0] * x;
+                    }
+                }
+                2 => {
+                    for ((d, x), y) in dst.iter_mut().zip(rows[0]).zip(rows[1]) {
+                        let mut v = *d;
+                        v += f[0] * x;
+                        v += f[1] * y;
+                        *d = v;
+                    }
+                }
+                _ => {
+                    for (((d, x), y), z) in dst.iter_mut().zip(rows[0]).zip(rows[1]).zip(rows[2]) {
+                        let mut v = *d;
+                        v += f[0] * x;
+                        v += f[1] * y;
+                        v += f[2] * z;
+                        *d = v;
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// Sum of squared residuals at `x` (no Jacobian), on all cores; the same on every machine
 /// ([`map_chunks`]).
 pub fn sum_of_squares(problem: &dyn Problem, x: &[f64]) -> f64 {
@@ -202,11 +253,7 @@ pub fn stacked(
     };
     match which {
         None => problem.eval(x, 0..problem.blocks(), true, &mut take),
-        Some(list) => {
-            for &b in list {
-                problem.eval(x, b..b + 1, true, &mut take);
-            }
-        }
+        Some(list) => problem.eval_list(x, list, true, &mut take),
     }
     let m = rows_r.len();
     (
@@ -227,6 +274,49 @@ pub fn sample_blocks(blocks: usize, max: usize) -> Vec<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn accumulation_is_the_same_bytes_as_one_row_at_a_time() {
+        // Blocks of 1 to 7 rows with zeros, negative zeros and tiny values in the Jacobian.
+        let n = 9;
+        let mut jtj = vec![0.0; n * n];
+        let mut jtr = vec![0.0; n];
+        let (mut jtj1, mut jtr1) = (jtj.clone(), jtr.clone());
+        let mut seed = 7u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let u = (seed >> 11) as f64 / (1u64 << 53) as f64;
+            match seed % 7 {
+                0 => 0.0,
+                1 => -0.0,
+                2 => u * 1e-300,
+                _ => (u - 0.5) * 10f64.powi((seed % 13) as i32 - 6),
+            }
+        };
+        for rows in (1..=7).cycle().take(60) {
+            let r: Vec<f64> = (0..rows).map(|_| next()).collect();
+            let jac: Vec<f64> = (0..rows * n).map(|_| next()).collect();
+            accumulate(&mut jtj, &mut jtr, n, &r, &jac);
+            for (k, &rk) in r.iter().enumerate() {
+                let row = &jac[k * n..(k + 1) * n];
+                for a in 0..n {
+                    if row[a] == 0.0 {
+                        continue;
+                    }
+                    jtr1[a] += row[a] * rk;
+                    for b in a..n {
+                        jtj1[a * n + b] += row[a] * row[b];
+                    }
+                }
+            }
+        }
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&jtj), bits(&jtj1));
+        assert_eq!(bits(&jtr), bits(&jtr1));
+        assert!(jtj.iter().any(|&v| v != 0.0));
+    }
 
     #[test]
     fn chunked_sums_do_not_depend_on_the_number_of_threads() {

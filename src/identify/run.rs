@@ -451,9 +451,6 @@ pub(crate) fn place_base(
     Ok((placed, ssr))
 }
 
-/// Most measurements the identifiability analysis looks at (evenly spaced).
-pub const ANALYSIS_BLOCKS: usize = 500;
-
 /// The fit of one parameter set from a placed start robot.
 pub(crate) struct FitResult {
     pub(crate) solution: Solution,
@@ -533,8 +530,7 @@ pub(crate) fn fit(
     let ridge = crate::model::ridge_weight(cfg.ridge_maps, robot_reach(start));
     let all = problem_of(train, &chain0, model, set, weight, 0.0);
     let zero = vec![0.0; set.len()];
-    let analysis =
-        identifiability::analyse_problem(all.as_ref(), &zero, &set.params, cfg.tolerance);
+    let analysis = identifiability::rank_problem(all.as_ref(), &zero, &set.params, cfg.tolerance);
     if analysis.identifiable.is_empty() {
         return Err(Error::input(
             Location::file(source),

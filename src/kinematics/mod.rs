@@ -8,10 +8,12 @@
 //! rotation about it moves the tool point by `(R_k u) x (p_tool - p_k)` and turns the tool by
 //! `R_k u`. The same formula gives the joint Jacobian (a joint variable adds to its element's value).
 
+mod compiled;
 mod frame;
 pub mod ik;
 pub mod register;
 
+pub use compiled::Compiled;
 pub use frame::{rotation_vector, rpy_from_matrix, rpy_matrix, Frame};
 
 use nalgebra::Vector3;
@@ -150,40 +152,49 @@ impl Chain {
     ///
     /// One forward pass stores, for every element, its axis in the world and the origin of the
     /// frame it acts in; then each derivative is the closed form of DESIGN.md.
+    ///
+    /// For many joint values of one chain, [`Compiled`] folds the constant elements once and is
+    /// several times faster.
     pub fn fk_jacobian(&self, q: &[f64], which: &[usize], out: &mut [Twist]) -> Frame {
         debug_assert_eq!(which.len(), out.len());
-        // Pass 1: frames before each element, only what is needed.
-        let mut f = Frame::identity();
-        let mut axes: Vec<(Vector3<f64>, Vector3<f64>, bool)> =
-            Vec::with_capacity(self.elements.len());
-        for e in &self.elements {
-            let axis = f.r.column(e.op.axis()).into_owned();
-            axes.push((axis, f.p, e.op.is_rotation()));
-            let v = e.value + e.joint.map_or(0.0, |j| q[j]);
-            f.apply(e.op, v);
+        thread_local! {
+            // The per-element axes and origins of pass 1, kept between calls (no allocation per
+            // point).
+            static AXES: std::cell::RefCell<Vec<(Vector3<f64>, Vector3<f64>)>> =
+                const { std::cell::RefCell::new(Vec::new()) };
         }
-        let tip = f.p;
-        for (o, &k) in out.iter_mut().zip(which) {
-            let (axis, origin, rot) = axes[k];
-            *o = if rot {
-                Twist {
-                    lin: axis.cross(&(tip - origin)),
-                    ang: axis,
-                }
-            } else {
-                Twist {
-                    lin: axis,
-                    ang: Vector3::zeros(),
-                }
-            };
-        }
-        f
+        AXES.with_borrow_mut(|axes| {
+            // Pass 1: frames before each element, only what is needed.
+            axes.clear();
+            let mut f = Frame::identity();
+            for e in &self.elements {
+                let axis = f.r.column(e.op.axis()).into_owned();
+                axes.push((axis, f.p));
+                let v = e.value + e.joint.map_or(0.0, |j| q[j]);
+                f.apply(e.op, v);
+            }
+            let tip = f.p;
+            for (o, &k) in out.iter_mut().zip(which) {
+                let (axis, origin) = axes[k];
+                *o = if self.elements[k].op.is_rotation() {
+                    Twist {
+                        lin: axis.cross(&(tip - origin)),
+                        ang: axis,
+                    }
+                } else {
+                    Twist {
+                        lin: axis,
+                        ang: Vector3::zeros(),
+                    }
+                };
+            }
+            f
+        })
     }
 
     /// The geometric joint Jacobian (6 x joints as twists) and the tool frame.
     pub fn joint_jacobian(&self, q: &[f64], out: &mut [Twist]) -> Frame {
-        let which = self.joint_elements.clone();
-        self.fk_jacobian(q, &which, out)
+        self.fk_jacobian(q, &self.joint_elements, out)
     }
 
     /// A copy of the chain with `dx[i]` added to the value of element `which[i]`.

@@ -83,6 +83,41 @@ proptest! {
     }
 
     #[test]
+    fn compiled_chain_matches_the_chain_and_central_differences((chain, q) in chain_strategy(), pick in prop::collection::vec(any::<prop::sample::Index>(), 0..12)) {
+        // Any list of elements (repeats and joint elements included), in any order.
+        let which: Vec<usize> = pick.iter().map(|i| i.index(chain.elements.len())).collect();
+        let mut comp = Compiled::new(&chain, &which);
+        prop_assert_eq!(comp.len(), which.len());
+        let mut a = vec![Twist::default(); which.len()];
+        let mut b = vec![Twist::default(); which.len()];
+        let fa = chain.fk_jacobian(&q, &which, &mut a);
+        let fb = comp.fk_jacobian(&q, &mut b);
+        let mut jac = vec![0.0; 3 * which.len()];
+        let p = comp.point_jacobian(&q, &mut jac);
+        let fk = Compiled::new(&chain, &[]).fk(&q);
+        // Folding reassociates the products: equal to rounding, not to the bit.
+        let tol = 1e-12 * (1.0 + fa.p.norm());
+        prop_assert!((fa.p - fb.p).norm() <= tol && (fa.p - p).norm() <= tol && (fa.p - fk.p).norm() <= tol);
+        prop_assert!((fa.r - fb.r).norm() <= 1e-13 && (fa.r - fk.r).norm() <= 1e-13);
+        let n = which.len();
+        for k in 0..n {
+            let scale = 1e-12 * (1.0 + a[k].lin.norm());
+            prop_assert!((a[k].lin - b[k].lin).norm() <= scale, "element {}: {:?} {:?}", which[k], a[k], b[k]);
+            prop_assert!((a[k].ang - b[k].ang).norm() <= 1e-13);
+            let row = Vector3::new(jac[k], jac[n + k], jac[2 * n + k]);
+            prop_assert!((row - a[k].lin).norm() <= scale);
+            // And the analytic derivative against central differences, as for the chain.
+            let e = which[k];
+            let h = if chain.elements[e].op.is_rotation() { 1e-6 } else { 1e-4 };
+            let fp = Compiled::new(&chain.perturbed(&[e], &[h]), &[]).fk(&q);
+            let fm = Compiled::new(&chain.perturbed(&[e], &[-h]), &[]).fk(&q);
+            let dp = (fp.p - fm.p) / (2.0 * h);
+            prop_assert!((dp - b[k].lin).norm() <= 1e-6 * (1.0 + b[k].lin.norm()));
+            prop_assert!((rot_diff(&fp.r, &fm.r) / (2.0 * h) - b[k].ang).norm() <= 1e-6);
+        }
+    }
+
+    #[test]
     fn rpy_round_trips(rx in -3.1f64..3.1, ry in -1.5f64..1.5, rz in -3.1f64..3.1) {
         let r = rpy_matrix([rx, ry, rz]);
         let back = rpy_from_matrix(&r);

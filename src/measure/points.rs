@@ -1,7 +1,7 @@
 //! Measured tool points (laser tracker, measurement arm, controller TCP): three residuals each.
 
 use crate::identify::Problem;
-use crate::kinematics::{Chain, Twist};
+use crate::kinematics::{Chain, Compiled};
 use nalgebra::Vector3;
 use std::ops::Range;
 
@@ -80,25 +80,42 @@ impl Problem for PointProblem<'_> {
         want_jac: bool,
         sink: &mut crate::identify::BlockSink,
     ) {
+        self.eval_blocks(x, range.map(|i| (i, i)), want_jac, sink);
+    }
+    fn eval_list(
+        &self,
+        x: &[f64],
+        blocks: &[usize],
+        want_jac: bool,
+        sink: &mut crate::identify::BlockSink,
+    ) {
+        self.eval_blocks(x, blocks.iter().copied().enumerate(), want_jac, sink);
+    }
+}
+
+impl PointProblem<'_> {
+    /// The blocks `(sink index, block)` of `blocks` at `x`: the perturbed chain compiled once
+    /// ([`Compiled`]), then one forward pass per point.
+    fn eval_blocks(
+        &self,
+        x: &[f64],
+        blocks: impl Iterator<Item = (usize, usize)>,
+        want_jac: bool,
+        sink: &mut crate::identify::BlockSink,
+    ) {
         let chain = self.chain.perturbed(&self.params, x);
         let n = self.params.len();
-        let mut tw = vec![Twist::default(); if want_jac { n } else { 0 }];
+        let mut comp = Compiled::new(&chain, if want_jac { &self.params } else { &[] });
         let mut jac = vec![0.0; if want_jac { 3 * n } else { 0 }];
-        for i in range {
+        for (s, i) in blocks {
             let q = self.data.joints(i);
-            let f = if want_jac {
-                let f = chain.fk_jacobian(q, &self.params, &mut tw);
-                for (k, t) in tw.iter().enumerate() {
-                    jac[k] = t.lin.x;
-                    jac[n + k] = t.lin.y;
-                    jac[2 * n + k] = t.lin.z;
-                }
-                f
+            let p = if want_jac {
+                comp.point_jacobian(q, &mut jac)
             } else {
-                chain.fk(q)
+                comp.fk(q).p
             };
-            let r = f.p - self.data.p[i];
-            sink(i, &[r.x, r.y, r.z], &jac);
+            let r = p - self.data.p[i];
+            sink(s, &[r.x, r.y, r.z], &jac);
         }
     }
 }

@@ -4,7 +4,7 @@
 //! by `weight` (mm per rad) so that position and orientation rows are commensurate.
 
 use crate::identify::Problem;
-use crate::kinematics::{rotation_vector, Chain, Twist};
+use crate::kinematics::{rotation_vector, Chain, Compiled, Twist};
 use nalgebra::{Matrix3, Vector3};
 use std::ops::Range;
 
@@ -86,15 +86,39 @@ impl Problem for PoseProblem<'_> {
         want_jac: bool,
         sink: &mut crate::identify::BlockSink,
     ) {
+        self.eval_blocks(x, range.map(|i| (i, i)), want_jac, sink);
+    }
+    fn eval_list(
+        &self,
+        x: &[f64],
+        blocks: &[usize],
+        want_jac: bool,
+        sink: &mut crate::identify::BlockSink,
+    ) {
+        self.eval_blocks(x, blocks.iter().copied().enumerate(), want_jac, sink);
+    }
+}
+
+impl PoseProblem<'_> {
+    /// The blocks `(sink index, block)` of `blocks` at `x`: the perturbed chain compiled once
+    /// ([`Compiled`]), then one forward pass per pose.
+    fn eval_blocks(
+        &self,
+        x: &[f64],
+        blocks: impl Iterator<Item = (usize, usize)>,
+        want_jac: bool,
+        sink: &mut crate::identify::BlockSink,
+    ) {
         let chain = self.chain.perturbed(&self.params, x);
         let n = self.params.len();
         let w = self.weight;
+        let mut comp = Compiled::new(&chain, if want_jac { &self.params } else { &[] });
         let mut tw = vec![Twist::default(); if want_jac { n } else { 0 }];
         let mut jac = vec![0.0; if want_jac { 6 * n } else { 0 }];
-        for i in range {
+        for (s, i) in blocks {
             let q = self.data.joints(i);
             let f = if want_jac {
-                let f = chain.fk_jacobian(q, &self.params, &mut tw);
+                let f = comp.fk_jacobian(q, &mut tw);
                 for (k, t) in tw.iter().enumerate() {
                     for a in 0..3 {
                         jac[a * n + k] = t.lin[a];
@@ -103,11 +127,11 @@ impl Problem for PoseProblem<'_> {
                 }
                 f
             } else {
-                chain.fk(q)
+                comp.fk(q)
             };
             let dp = f.p - self.data.p[i];
             let dr = rotation_vector(&(f.r * self.data.r[i].transpose())) * w;
-            sink(i, &[dp.x, dp.y, dp.z, dr.x, dr.y, dr.z], &jac);
+            sink(s, &[dp.x, dp.y, dp.z, dr.x, dr.y, dr.z], &jac);
         }
     }
 }
