@@ -178,7 +178,29 @@ pub fn normal_equations(problem: &dyn Problem, x: &[f64]) -> Normal {
 /// Every entry receives the products of the rows in row order, each row skipped where its
 /// factor is zero, so the sums are the same bytes as adding one row at a time; three rows at a
 /// time share one load and store of each entry of `J^T J` (a point block is one pass).
+///
+/// On x86-64 processors with AVX2 the same loops run four entries per instruction: separate
+/// multiplies and adds (no fused multiply-add), so the same bytes as without it.
 fn accumulate(jtj: &mut [f64], jtr: &mut [f64], n: usize, r: &[f64], jac: &[f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor supports AVX2, checked just above.
+        unsafe { accumulate_avx2(jtj, jtr, n, r, jac) };
+        return;
+    }
+    accumulate_rows(jtj, jtr, n, r, jac);
+}
+
+/// [`accumulate`] compiled for AVX2 (the caller checks the processor has it).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn accumulate_avx2(jtj: &mut [f64], jtr: &mut [f64], n: usize, r: &[f64], jac: &[f64]) {
+    accumulate_rows(jtj, jtr, n, r, jac);
+}
+
+/// The loops of [`accumulate`].
+#[inline(always)]
+fn accumulate_rows(jtj: &mut [f64], jtr: &mut [f64], n: usize, r: &[f64], jac: &[f64]) {
     for (rc, jc) in r.chunks(3).zip(jac.chunks(3 * n)) {
         for a in 0..n {
             let mut f = [0.0; 3];

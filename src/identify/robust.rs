@@ -145,6 +145,18 @@ impl Problem for Weighted<'_> {
             sink(b, &r2, &j2);
         });
     }
+    fn eval_list(&self, x: &[f64], blocks: &[usize], want_jac: bool, sink: &mut BlockSink) {
+        let mut r2 = Vec::new();
+        let mut j2 = Vec::new();
+        self.inner.eval_list(x, blocks, want_jac, &mut |i, r, j| {
+            let f = self.scale.get(blocks[i]).copied().unwrap_or(1.0);
+            r2.clear();
+            r2.extend(r.iter().map(|v| v * f));
+            j2.clear();
+            j2.extend(j.iter().map(|v| v * f));
+            sink(i, &r2, &j2);
+        });
+    }
 }
 
 /// The residual norm of each of the first `n` blocks of `problem` at `x` (the same on every

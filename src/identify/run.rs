@@ -25,7 +25,7 @@ use super::robust::{self, OutlierReport, RobustFit, RobustOptions};
 use super::solver::{Solution, SolverKind, SolverOptions};
 use super::Problem;
 use crate::error::{Error, Location, Result};
-use crate::kinematics::{register, rotation_vector, Chain, Frame};
+use crate::kinematics::{register, rotation_vector, Chain, Compiled, Frame};
 use crate::measure::logs::{LogMeta, Split};
 use crate::measure::{PointProblem, Points, PoseProblem, Poses};
 use crate::model::{ErrorModel, Kinematics, ModelProblem};
@@ -246,7 +246,8 @@ fn par_chunks<T: Send>(n: usize, f: impl Fn(std::ops::Range<usize>) -> T + Sync)
 /// Model tool points of every measurement.
 fn model_points(chain: &Chain, data: &Measurements) -> Vec<Vector3<f64>> {
     par_chunks(data.len(), |r| {
-        r.map(|i| chain.fk(data.joints(i)).p).collect::<Vec<_>>()
+        let mut c = Compiled::new(chain, &[]);
+        r.map(|i| c.fk(data.joints(i)).p).collect::<Vec<_>>()
     })
     .into_iter()
     .flatten()
@@ -262,8 +263,13 @@ fn error_sums(chain: &Chain, data: &Measurements) -> (f64, f64) {
 fn error_sums_of(kin: &Kinematics, data: &Measurements) -> (f64, f64) {
     par_chunks(data.len(), |r| {
         let (mut sp, mut sr) = (0.0, 0.0);
+        // The chain alone compiled once per chunk (the same numbers as `kin.fk`).
+        let mut compiled = kin.model.is_none().then(|| Compiled::new(&kin.chain, &[]));
         for i in r {
-            let f = kin.fk(data.joints(i));
+            let f = match &mut compiled {
+                Some(c) => c.fk(data.joints(i)),
+                None => kin.fk(data.joints(i)),
+            };
             sp += (f.p - data.position(i)).norm_squared();
             if let Measurements::Poses(p) = data {
                 sr += rotation_vector(&(f.r * p.r[i].transpose())).norm_squared();
@@ -386,15 +392,19 @@ pub(crate) fn place_base(
     let chain = robot.chain();
     let n = data.len();
     let mut model = model_points(&chain, data);
-    let meas: Vec<Vector3<f64>> = (0..n).map(|i| data.position(i)).collect();
+    // The measured points as held (no copy of a million of them).
+    let meas: &[Vector3<f64>] = match data {
+        Measurements::Points(p) => &p.p,
+        Measurements::Poses(p) => &p.p,
+    };
     let u = robot.units;
     let lu = u.length.name();
     // Scale: spread of the measured points against the spread of the model's.
-    crate::measure::plausibility::check_scale(&model, &meas, u, &meta.source)?;
+    crate::measure::plausibility::check_scale(&model, meas, u, &meta.source)?;
     let (placed, t) = match mode {
         BaseMode::Fixed => (robot.clone(), Frame::identity()),
         BaseMode::Identify | BaseMode::Register => {
-            let t = register::rigid(&model, &meas).ok_or_else(|| {
+            let t = register::rigid(&model, meas).ok_or_else(|| {
                 Error::input(
                     Location::file(&meta.source),
                     "the measured points are (nearly) collinear, so the measurement frame cannot be registered; measure points spread in three dimensions, or give --base fixed if the measurements are in the robot's base frame",

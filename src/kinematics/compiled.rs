@@ -1,148 +1,159 @@
-//! A chain compiled for evaluation at many joint values: the constant elements between two joint
-//! elements folded into one fixed frame.
+//! A chain compiled for evaluation at many joint values of one chain value: the same arithmetic as
+//! [`Chain::fk`] and [`Chain::fk_jacobian`], bit for bit, with what does not depend on the joints
+//! done once.
 //!
 //! Within one evaluation of many measurements every element without a joint variable is a
-//! constant, so a run of them is one rigid transform, composed once (`C_k` below) instead of one
-//! `sin_cos` and one column rotation per element and point. The UR5's 42 elements become its 6
-//! joint rotations and 7 fixed frames. The derivative with respect to a constant element's value
-//! keeps the closed form of the module [`super`]: the frame that element acts in is the frame
-//! after the joint before it (`F_a`, computed per point) times the composition `C` of the constant
-//! elements between them (fixed), so its axis is `R_a (C_r u)` and its origin `p_a + R_a C_p`.
+//! constant. Compiling the chain once
 //!
-//! Folding reassociates products of rotations: the tool pose agrees with [`Chain::fk`] to rounding
-//! (about 1e-13 mm on a metre-sized arm), not to the last bit.
+//! - computes `sin_cos` of every constant rotation (the UR5's 18 of its 24 rotations: its twists,
+//!   Hayati's `beta`s, the base and tool), where [`Chain::fk`] computes them for every point;
+//! - drops the constant elements whose value is exactly zero (a rotation by `+-0` or a
+//!   translation by `+-0` leaves the frame's numbers as they are: `x cos 0 + y sin 0 = x`);
+//! - records which frames the requested derivatives need, so a point writes only those and
+//!   allocates nothing.
+//!
+//! What is not done: folding a run of constant elements into one fixed frame. That cuts the
+//! UR5's forward pass to its 6 joint rotations and 7 frame products (forward kinematics in about
+//! 55 % of this compiled chain's time, measured with `benches/fk.rs` on a folding prototype),
+//! but it reassociates the products: the poses
+//! change in their last bits, and so does every number identify prints to full precision.
+//! Keeping the bytes of every calibrated file and report is worth more than that factor.
+//!
+//! The one difference from [`Chain`]: where a dropped element would have turned an exact `-0.0`
+//! entry into `+0.0`, the compiled chain keeps `-0.0`; no sum of nonzero terms sees the sign.
 
 use super::{Chain, Frame, Op, Twist};
 use nalgebra::Vector3;
 
-/// One joint element, after the fixed frame of the constant elements before it.
+/// One step of the compiled forward pass.
 #[derive(Debug, Clone, Copy)]
-struct Step {
-    /// Constant elements since the previous joint element, composed.
-    pre: Frame,
-    /// The joint element's transform.
-    op: Op,
-    /// Its constant value (added to the joint variable).
-    value: f64,
-    /// Its joint.
-    joint: usize,
+enum Step {
+    /// Translation along column `axis` by a constant.
+    Move { axis: usize, v: f64 },
+    /// Rotation mixing columns `i` and `j` by a constant angle (its sine and cosine).
+    Turn { i: usize, j: usize, s: f64, c: f64 },
+    /// An element carrying joint `joint`: `op(value + q[joint])`.
+    Joint { op: Op, value: f64, joint: usize },
+    /// Record the axis (column `axis`) and origin of the current frame for derivative `slot`.
+    Mark { axis: usize, slot: usize },
 }
 
-/// A requested derivative: the element's axis and the origin of the frame it acts in, relative
-/// to the frame after joint step `anchor - 1` (the world for `anchor == 0`).
-#[derive(Debug, Clone, Copy)]
-struct Target {
-    anchor: usize,
-    axis: Vector3<f64>,
-    origin: Vector3<f64>,
-    rotation: bool,
-}
-
-/// A [`Chain`] with its constant runs folded, and the derivatives with respect to a fixed list of
-/// element values. Build it once per chain value ([`Compiled::new`]) and evaluate it at many
-/// joint values; it holds its own work space (`&mut self`).
+/// A [`Chain`] compiled for repeated evaluation, and the derivatives with respect to a fixed
+/// list of element values. Build it once per chain value ([`Compiled::new`]) and evaluate it at
+/// many joint values; it holds its own work space (`&mut self`).
 #[derive(Debug, Clone)]
 pub struct Compiled {
     steps: Vec<Step>,
-    tail: Frame,
-    targets: Vec<Target>,
-    /// Frames after each joint step (`anchors[0]` the world), per evaluation.
-    anchors: Vec<Frame>,
+    /// Whether derivative `k` is of a rotation.
+    rotation: Vec<bool>,
+    /// Per derivative, the axis and origin recorded by the last pass.
+    marks: Vec<(Vector3<f64>, Vector3<f64>)>,
+}
+
+/// The columns a rotation about `op`'s axis mixes (as [`Frame::apply`]).
+fn columns(op: Op) -> (usize, usize) {
+    match op {
+        Op::Rx => (1, 2),
+        Op::Ry => (2, 0),
+        _ => (0, 1),
+    }
 }
 
 impl Compiled {
     /// Compile `chain` for the derivatives with respect to the values of the elements `which`
-    /// (in that order; empty for forward kinematics alone).
+    /// (in that order, repeats allowed; empty for forward kinematics alone).
     pub fn new(chain: &Chain, which: &[usize]) -> Self {
-        // Element -> positions in `which` (an element may be listed more than once).
         let mut wanted: Vec<Vec<usize>> = vec![Vec::new(); chain.elements.len()];
         for (k, &e) in which.iter().enumerate() {
             wanted[e].push(k);
         }
-        let mut targets = vec![
-            Target {
-                anchor: 0,
-                axis: Vector3::zeros(),
-                origin: Vector3::zeros(),
-                rotation: false,
-            };
-            which.len()
-        ];
-        let mut steps = Vec::with_capacity(chain.joints);
-        let mut cur = Frame::identity();
+        let mut steps = Vec::with_capacity(chain.elements.len() + which.len());
         for (e, el) in chain.elements.iter().enumerate() {
-            for &k in &wanted[e] {
-                targets[k] = Target {
-                    anchor: steps.len(),
-                    axis: cur.r.column(el.op.axis()).into_owned(),
-                    origin: cur.p,
-                    rotation: el.op.is_rotation(),
-                };
+            for &slot in &wanted[e] {
+                steps.push(Step::Mark {
+                    axis: el.op.axis(),
+                    slot,
+                });
             }
-            match el.joint {
-                Some(joint) => {
-                    steps.push(Step {
-                        pre: cur,
-                        op: el.op,
-                        value: el.value,
-                        joint,
-                    });
-                    cur = Frame::identity();
+            // `+ 0.0` as Chain::fk adds for an element without a joint (it turns -0 into +0).
+            let v = el.value + 0.0;
+            let step = match (el.joint, el.op.is_rotation()) {
+                (Some(joint), _) => Step::Joint {
+                    op: el.op,
+                    value: el.value,
+                    joint,
+                },
+                (None, _) if v == 0.0 => continue,
+                (None, false) => Step::Move {
+                    axis: el.op.axis(),
+                    v,
+                },
+                (None, true) => {
+                    let (s, c) = v.sin_cos();
+                    let (i, j) = columns(el.op);
+                    Step::Turn { i, j, s, c }
                 }
-                None => cur.apply(el.op, el.value),
-            }
+            };
+            steps.push(step);
         }
-        let anchors = vec![Frame::identity(); steps.len() + 1];
         Compiled {
             steps,
-            tail: cur,
-            targets,
-            anchors,
+            rotation: which
+                .iter()
+                .map(|&e| chain.elements[e].op.is_rotation())
+                .collect(),
+            marks: vec![(Vector3::zeros(), Vector3::zeros()); which.len()],
         }
     }
 
     /// Number of derivatives [`Compiled::fk_jacobian`] writes.
     pub fn len(&self) -> usize {
-        self.targets.len()
+        self.rotation.len()
     }
 
     /// True when compiled for forward kinematics alone.
     pub fn is_empty(&self) -> bool {
-        self.targets.is_empty()
+        self.rotation.is_empty()
     }
 
-    /// Walk the steps, storing the frame after each joint; returns the frame after the last.
+    /// The forward pass; records the marks when `mark`.
     #[inline]
-    fn walk(&mut self, q: &[f64], store: bool) -> Frame {
+    fn walk(&mut self, q: &[f64], mark: bool) -> Frame {
         let mut f = Frame::identity();
-        for (a, s) in self.steps.iter().enumerate() {
-            f = if a == 0 { s.pre } else { f.compose(&s.pre) };
-            f.apply(s.op, s.value + q[s.joint]);
-            if store {
-                self.anchors[a + 1] = f;
+        for step in &self.steps {
+            match *step {
+                Step::Move { axis, v } => f.p += f.r.column(axis) * v,
+                Step::Turn { i, j, s, c } => {
+                    let ci = f.r.column(i).into_owned();
+                    let cj = f.r.column(j).into_owned();
+                    f.r.set_column(i, &(ci * c + cj * s));
+                    f.r.set_column(j, &(cj * c - ci * s));
+                }
+                Step::Joint { op, value, joint } => f.apply(op, value + q[joint]),
+                Step::Mark { axis, slot } => {
+                    if mark {
+                        self.marks[slot] = (f.r.column(axis).into_owned(), f.p);
+                    }
+                }
             }
         }
         f
     }
 
-    /// The tool frame at joint values `q` (mm or rad), as [`Chain::fk`] to rounding.
+    /// The tool frame at joint values `q` (mm or rad): [`Chain::fk`]'s numbers.
     pub fn fk(&mut self, q: &[f64]) -> Frame {
-        let f = self.walk(q, false);
-        f.compose(&self.tail)
+        self.walk(q, false)
     }
 
     /// The tool frame and the derivative of the tool pose with respect to each compiled element's
-    /// value (written to `out`, in the order given to [`Compiled::new`]); as
-    /// [`Chain::fk_jacobian`] to rounding.
+    /// value (written to `out`, in the order given to [`Compiled::new`]): the numbers of
+    /// [`Chain::fk_jacobian`].
     pub fn fk_jacobian(&mut self, q: &[f64], out: &mut [Twist]) -> Frame {
-        debug_assert_eq!(out.len(), self.targets.len());
-        let f = self.walk(q, true).compose(&self.tail);
+        debug_assert_eq!(out.len(), self.marks.len());
+        let f = self.walk(q, true);
         let tip = f.p;
-        for (o, t) in out.iter_mut().zip(&self.targets) {
-            let a = &self.anchors[t.anchor];
-            let axis = a.r * t.axis;
-            *o = if t.rotation {
-                let origin = a.r * t.origin + a.p;
+        for ((o, &(axis, origin)), &rot) in out.iter_mut().zip(&self.marks).zip(&self.rotation) {
+            *o = if rot {
                 Twist {
                     lin: axis.cross(&(tip - origin)),
                     ang: axis,
@@ -159,19 +170,15 @@ impl Compiled {
 
     /// The tool point and its derivative with respect to each compiled element's value, written
     /// row-major as the 3 x [`Compiled::len`] block `jac` (the position rows of
-    /// [`Compiled::fk_jacobian`]). No orientation is computed.
+    /// [`Compiled::fk_jacobian`]; no orientation is formed).
     pub fn point_jacobian(&mut self, q: &[f64], jac: &mut [f64]) -> Vector3<f64> {
-        let n = self.targets.len();
+        let n = self.marks.len();
         debug_assert_eq!(jac.len(), 3 * n);
-        let f = self.walk(q, true).compose(&self.tail);
-        let tip = f.p;
+        let tip = self.walk(q, true).p;
         let (jx, rest) = jac.split_at_mut(n);
         let (jy, jz) = rest.split_at_mut(n);
-        for (k, t) in self.targets.iter().enumerate() {
-            let a = &self.anchors[t.anchor];
-            let axis = a.r * t.axis;
-            let lin = if t.rotation {
-                let origin = a.r * t.origin + a.p;
+        for (k, (&(axis, origin), &rot)) in self.marks.iter().zip(&self.rotation).enumerate() {
+            let lin = if rot {
                 axis.cross(&(tip - origin))
             } else {
                 axis

@@ -153,8 +153,7 @@ impl Chain {
     /// One forward pass stores, for every element, its axis in the world and the origin of the
     /// frame it acts in; then each derivative is the closed form of DESIGN.md.
     ///
-    /// For many joint values of one chain, [`Compiled`] folds the constant elements once and is
-    /// several times faster.
+    /// For many joint values of one chain value, [`Compiled`] gives the same numbers faster.
     pub fn fk_jacobian(&self, q: &[f64], which: &[usize], out: &mut [Twist]) -> Frame {
         debug_assert_eq!(which.len(), out.len());
         thread_local! {

@@ -83,37 +83,31 @@ proptest! {
     }
 
     #[test]
-    fn compiled_chain_matches_the_chain_and_central_differences((chain, q) in chain_strategy(), pick in prop::collection::vec(any::<prop::sample::Index>(), 0..12)) {
-        // Any list of elements (repeats and joint elements included), in any order.
+    fn compiled_chain_is_the_chain_to_the_bit((chain, q) in chain_strategy(), pick in prop::collection::vec(any::<prop::sample::Index>(), 0..12), zeros in prop::collection::vec(any::<bool>(), 20)) {
+        // Some constant elements exactly zero (the compiled chain drops them), any list of
+        // elements (repeats and joint elements included) in any order.
+        let mut chain = chain;
+        for (e, z) in chain.elements.iter_mut().zip(&zeros) {
+            if *z && e.joint.is_none() {
+                e.value = if e.op.is_rotation() { -0.0 } else { 0.0 };
+            }
+        }
         let which: Vec<usize> = pick.iter().map(|i| i.index(chain.elements.len())).collect();
         let mut comp = Compiled::new(&chain, &which);
         prop_assert_eq!(comp.len(), which.len());
-        let mut a = vec![Twist::default(); which.len()];
-        let mut b = vec![Twist::default(); which.len()];
+        let n = which.len();
+        let mut a = vec![Twist::default(); n];
+        let mut b = vec![Twist::default(); n];
         let fa = chain.fk_jacobian(&q, &which, &mut a);
         let fb = comp.fk_jacobian(&q, &mut b);
-        let mut jac = vec![0.0; 3 * which.len()];
+        let mut jac = vec![0.0; 3 * n];
         let p = comp.point_jacobian(&q, &mut jac);
         let fk = Compiled::new(&chain, &[]).fk(&q);
-        // Folding reassociates the products: equal to rounding, not to the bit.
-        let tol = 1e-12 * (1.0 + fa.p.norm());
-        prop_assert!((fa.p - fb.p).norm() <= tol && (fa.p - p).norm() <= tol && (fa.p - fk.p).norm() <= tol);
-        prop_assert!((fa.r - fb.r).norm() <= 1e-13 && (fa.r - fk.r).norm() <= 1e-13);
-        let n = which.len();
+        // `==` on f64: the same numbers (a zero may differ in sign, see the module docs).
+        prop_assert!(fa == fb && fa == fk && fa == chain.fk(&q) && p == fa.p);
         for k in 0..n {
-            let scale = 1e-12 * (1.0 + a[k].lin.norm());
-            prop_assert!((a[k].lin - b[k].lin).norm() <= scale, "element {}: {:?} {:?}", which[k], a[k], b[k]);
-            prop_assert!((a[k].ang - b[k].ang).norm() <= 1e-13);
-            let row = Vector3::new(jac[k], jac[n + k], jac[2 * n + k]);
-            prop_assert!((row - a[k].lin).norm() <= scale);
-            // And the analytic derivative against central differences, as for the chain.
-            let e = which[k];
-            let h = if chain.elements[e].op.is_rotation() { 1e-6 } else { 1e-4 };
-            let fp = Compiled::new(&chain.perturbed(&[e], &[h]), &[]).fk(&q);
-            let fm = Compiled::new(&chain.perturbed(&[e], &[-h]), &[]).fk(&q);
-            let dp = (fp.p - fm.p) / (2.0 * h);
-            prop_assert!((dp - b[k].lin).norm() <= 1e-6 * (1.0 + b[k].lin.norm()));
-            prop_assert!((rot_diff(&fp.r, &fm.r) / (2.0 * h) - b[k].ang).norm() <= 1e-6);
+            prop_assert!(a[k] == b[k], "element {}: {:?} {:?}", which[k], a[k], b[k]);
+            prop_assert!(jac[k] == a[k].lin.x && jac[n + k] == a[k].lin.y && jac[2 * n + k] == a[k].lin.z);
         }
     }
 

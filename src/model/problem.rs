@@ -101,6 +101,22 @@ impl Problem for ModelProblem<'_> {
         self.data.rows_per_measurement()
     }
     fn eval(&self, x: &[f64], range: Range<usize>, want_jac: bool, sink: &mut BlockSink) {
+        self.eval_blocks(x, range.map(|i| (i, i)), want_jac, sink);
+    }
+    fn eval_list(&self, x: &[f64], blocks: &[usize], want_jac: bool, sink: &mut BlockSink) {
+        self.eval_blocks(x, blocks.iter().copied().enumerate(), want_jac, sink);
+    }
+}
+
+impl ModelProblem<'_> {
+    /// The blocks `(sink index, block)` of `blocks` at `x`, the chain and terms set up once.
+    fn eval_blocks(
+        &self,
+        x: &[f64],
+        blocks: impl Iterator<Item = (usize, usize)>,
+        want_jac: bool,
+        sink: &mut BlockSink,
+    ) {
         let (chain, coef) = self.at(x);
         let n = self.dim();
         let mut free = vec![None; self.model.len()];
@@ -113,7 +129,7 @@ impl Problem for ModelProblem<'_> {
         let (mut which, mut basis, mut tw) = (Vec::new(), Vec::new(), Vec::new());
         let m = self.data.len();
         let w = self.weight;
-        for i in range {
+        for (s, i) in blocks {
             if i >= m {
                 let (col, pw) = self.prior[i - m];
                 let t = self.terms[col - self.elements.len()];
@@ -121,7 +137,7 @@ impl Problem for ModelProblem<'_> {
                 if want_jac {
                     row[col] = pw;
                 }
-                sink(i, &[pw * coef[t]], &row);
+                sink(s, &[pw * coef[t]], &row);
                 continue;
             }
             let q = self.data.joints(i);
@@ -147,7 +163,7 @@ impl Problem for ModelProblem<'_> {
                             jac[2 * n + k] = t.lin.z;
                         }
                     }
-                    sink(i, &[dp.x, dp.y, dp.z], &jac);
+                    sink(s, &[dp.x, dp.y, dp.z], &jac);
                 }
                 Measurements::Poses(p) => {
                     if want_jac {
@@ -159,7 +175,7 @@ impl Problem for ModelProblem<'_> {
                         }
                     }
                     let dr = rotation_vector(&(f.r * p.r[i].transpose())) * w;
-                    sink(i, &[dp.x, dp.y, dp.z, dr.x, dr.y, dr.z], &jac);
+                    sink(s, &[dp.x, dp.y, dp.z, dr.x, dr.y, dr.z], &jac);
                 }
             }
         }
