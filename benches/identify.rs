@@ -2,9 +2,16 @@
 //! the whole library pipeline (registration, identifiability, Levenberg-Marquardt, statistics).
 //!
 //! `cargo bench --bench identify` runs all sizes; `cargo bench --bench identify -- 1000000` one.
+//! Per size it prints the median process CPU time and wall time of `run::identify`, the ratio
+//! to the size ten times smaller (issue #16's goal: t(10^6) / t(10^5) <= 11), and the ratio to a
+//! physical reference measured in the same run: one pass of the point residuals and their
+//! Jacobian over the same points (`kinematics::Compiled`), the arithmetic one Gauss-Newton
+//! iteration cannot avoid. The previous release's figures are for the whole CLI process
+//! (issue #16: 10^6 points 4.45 CPU-s, 146 points 6.5 ms); this bench times the library alone
+//! (no CSV parsing, no output files), so it prints no ratio to them.
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use kincal::identify::run::{self, Config, Measurements};
+use kincal::kinematics::Compiled;
 use kincal::measure::logs::LogMeta;
 use kincal::measure::Points;
 use kincal::params;
@@ -12,7 +19,49 @@ use kincal::robot::Robot;
 use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
-use std::time::Duration;
+use std::hint::black_box;
+use std::time::Instant;
+
+/// CPU time of the whole process (ns, all threads); wall time where the clock is not available.
+#[cfg(target_os = "linux")]
+fn cpu_ns() -> f64 {
+    #[repr(C)]
+    struct Timespec {
+        sec: i64,
+        nsec: i64,
+    }
+    extern "C" {
+        fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
+    }
+    const CLOCK_PROCESS_CPUTIME_ID: i32 = 2;
+    let mut ts = Timespec { sec: 0, nsec: 0 };
+    // SAFETY: `ts` is a valid, writable timespec (two longs on 64-bit Linux).
+    let rc = unsafe { clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    assert_eq!(rc, 0, "clock_gettime");
+    ts.sec as f64 * 1e9 + ts.nsec as f64
+}
+
+#[cfg(not(target_os = "linux"))]
+fn cpu_ns() -> f64 {
+    use std::sync::OnceLock;
+    static START: OnceLock<Instant> = OnceLock::new();
+    START.get_or_init(Instant::now).elapsed().as_nanos() as f64
+}
+
+/// Median (CPU s, wall s) of `samples` runs of `f`.
+fn median(samples: usize, mut f: impl FnMut()) -> (f64, f64) {
+    let mut cpu = Vec::new();
+    let mut wall = Vec::new();
+    for _ in 0..samples {
+        let (c, w) = (cpu_ns(), Instant::now());
+        f();
+        cpu.push((cpu_ns() - c) * 1e-9);
+        wall.push(w.elapsed().as_secs_f64());
+    }
+    cpu.sort_by(f64::total_cmp);
+    wall.sort_by(f64::total_cmp);
+    (cpu[samples / 2], wall[samples / 2])
+}
 
 fn setup(n: usize) -> (Robot, params::ParamSet, Measurements, LogMeta) {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/ur5.toml");
@@ -51,24 +100,53 @@ fn setup(n: usize) -> (Robot, params::ParamSet, Measurements, LogMeta) {
     (nominal, set, Measurements::Points(pts), meta)
 }
 
-fn bench(c: &mut Criterion) {
-    let mut g = c.benchmark_group("identify_ur5_points");
+fn main() {
+    let filter: Option<usize> = std::env::args().skip(1).find_map(|a| a.parse().ok());
+    println!(
+        "{:>8} {:>10} {:>10} {:>12} {:>12}",
+        "points", "CPU s", "wall s", "/10x fewer", "/J pass"
+    );
+    let mut previous: Option<(usize, f64)> = None;
     for &n in &[200usize, 10_000, 100_000, 1_000_000] {
-        let (robot, set, data, meta) = setup(n);
-        if n >= 100_000 {
-            g.sample_size(10)
-                .measurement_time(Duration::from_secs(if n >= 1_000_000 { 30 } else { 10 }));
+        if filter.is_some_and(|f| f != n) {
+            continue;
         }
-        g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
-            b.iter(|| {
-                let out = run::identify(&robot, &set, &data, &meta, &Config::default()).unwrap();
-                assert!(out.converged());
-                out.report.fit.rms_after
-            })
+        let (robot, set, data, meta) = setup(n);
+        let samples = if n >= 1_000_000 {
+            3
+        } else if n >= 100_000 {
+            5
+        } else {
+            21
+        };
+        let (cpu, wall) = median(samples, || {
+            let out = run::identify(&robot, &set, &data, &meta, &Config::default()).unwrap();
+            assert!(out.converged());
+            black_box(out.report.fit.rms_after);
         });
+        // The reference: one pass of residuals and Jacobian over the same points, one thread.
+        let Measurements::Points(pts) = &data else {
+            unreachable!("points")
+        };
+        let chain = robot.chain();
+        let which = set.elements();
+        let (pass, _) = median(samples, || {
+            let mut comp = Compiled::new(&chain, &which);
+            let mut jac = vec![0.0; 3 * which.len()];
+            let mut acc = 0.0;
+            for i in 0..pts.len() {
+                acc += (comp.point_jacobian(pts.joints(i), &mut jac) - pts.p[i]).x + jac[0];
+            }
+            black_box(acc);
+        });
+        let scaling = match previous {
+            Some((m, t)) if m * 10 == n => format!("{:12.2}", cpu / t),
+            _ => format!("{:>12}", "-"),
+        };
+        println!(
+            "{n:>8} {cpu:10.4} {wall:10.4} {scaling} {:12.1}",
+            cpu / pass
+        );
+        previous = Some((n, cpu));
     }
-    g.finish();
 }
-
-criterion_group!(benches, bench);
-criterion_main!(benches);
