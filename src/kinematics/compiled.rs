@@ -12,12 +12,12 @@
 //! - records which frames the requested derivatives need, so a point writes only those and
 //!   allocates nothing.
 //!
-//! What is not done: folding a run of constant elements into one fixed frame. That cuts the
-//! UR5's forward pass to its 6 joint rotations and 7 frame products (forward kinematics in about
-//! 55 % of this compiled chain's time, measured with `benches/fk.rs` on a folding prototype),
-//! but it reassociates the products: the poses
-//! change in their last bits, and so does every number identify prints to full precision.
-//! Keeping the bytes of every calibrated file and report is worth more than that factor.
+//! What is not done: folding a run of constant elements into one fixed frame (the UR5's 42
+//! elements would become its 6 joint rotations and 7 frame products). It reassociates the
+//! products, so the poses change in their last bits and so does every number identify prints to
+//! full precision; and a folding prototype measured with `benches/fk.rs` (wall clock, loaded
+//! machine) ran forward kinematics in 0.55 of [`Chain::fk`]'s time, no better than this
+//! compiled chain's 0.55 (CPU time).
 //!
 //! The one difference from [`Chain`]: where a dropped element would have turned an exact `-0.0`
 //! entry into `+0.0`, the compiled chain keeps `-0.0`; no sum of nonzero terms sees the sign.
