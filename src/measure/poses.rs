@@ -3,8 +3,8 @@
 //! The orientation residual is the rotation vector of `R_model R_measured^T` (world frame), scaled
 //! by `weight` (mm per rad) so that position and orientation rows are commensurate.
 
-use crate::identify::Problem;
 use crate::kinematics::{rotation_vector, Chain, Compiled, Twist};
+use crate::solve::Problem;
 use nalgebra::{Matrix3, Vector3};
 use std::ops::Range;
 
@@ -84,7 +84,7 @@ impl Problem for PoseProblem<'_> {
         x: &[f64],
         range: Range<usize>,
         want_jac: bool,
-        sink: &mut crate::identify::BlockSink,
+        sink: &mut crate::solve::BlockSink,
     ) {
         self.eval_blocks(x, range.map(|i| (i, i)), want_jac, sink);
     }
@@ -93,7 +93,7 @@ impl Problem for PoseProblem<'_> {
         x: &[f64],
         blocks: &[usize],
         want_jac: bool,
-        sink: &mut crate::identify::BlockSink,
+        sink: &mut crate::solve::BlockSink,
     ) {
         self.eval_blocks(x, blocks.iter().copied().enumerate(), want_jac, sink);
     }
@@ -107,7 +107,7 @@ impl PoseProblem<'_> {
         x: &[f64],
         blocks: impl Iterator<Item = (usize, usize)>,
         want_jac: bool,
-        sink: &mut crate::identify::BlockSink,
+        sink: &mut crate::solve::BlockSink,
     ) {
         let chain = self.chain.perturbed(&self.params, x);
         let n = self.params.len();
