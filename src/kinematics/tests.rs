@@ -83,6 +83,35 @@ proptest! {
     }
 
     #[test]
+    fn compiled_chain_is_the_chain_to_the_bit((chain, q) in chain_strategy(), pick in prop::collection::vec(any::<prop::sample::Index>(), 0..12), zeros in prop::collection::vec(any::<bool>(), 20)) {
+        // Some constant elements exactly zero (the compiled chain drops them), any list of
+        // elements (repeats and joint elements included) in any order.
+        let mut chain = chain;
+        for (e, z) in chain.elements.iter_mut().zip(&zeros) {
+            if *z && e.joint.is_none() {
+                e.value = if e.op.is_rotation() { -0.0 } else { 0.0 };
+            }
+        }
+        let which: Vec<usize> = pick.iter().map(|i| i.index(chain.elements.len())).collect();
+        let mut comp = Compiled::new(&chain, &which);
+        prop_assert_eq!(comp.len(), which.len());
+        let n = which.len();
+        let mut a = vec![Twist::default(); n];
+        let mut b = vec![Twist::default(); n];
+        let fa = chain.fk_jacobian(&q, &which, &mut a);
+        let fb = comp.fk_jacobian(&q, &mut b);
+        let mut jac = vec![0.0; 3 * n];
+        let p = comp.point_jacobian(&q, &mut jac);
+        let fk = Compiled::new(&chain, &[]).fk(&q);
+        // `==` on f64: the same numbers (a zero may differ in sign, see the module docs).
+        prop_assert!(fa == fb && fa == fk && fa == chain.fk(&q) && p == fa.p);
+        for k in 0..n {
+            prop_assert!(a[k] == b[k], "element {}: {:?} {:?}", which[k], a[k], b[k]);
+            prop_assert!(jac[k] == a[k].lin.x && jac[n + k] == a[k].lin.y && jac[2 * n + k] == a[k].lin.z);
+        }
+    }
+
+    #[test]
     fn rpy_round_trips(rx in -3.1f64..3.1, ry in -1.5f64..1.5, rz in -3.1f64..3.1) {
         let r = rpy_matrix([rx, ry, rz]);
         let back = rpy_from_matrix(&r);

@@ -87,7 +87,25 @@ impl Problem for PointProblem<'_> {
             self.data,
             0.0,
             x,
-            range,
+            range.map(|i| (i, i)),
+            want_jac,
+            sink,
+        );
+    }
+    fn eval_list(
+        &self,
+        x: &[f64],
+        blocks: &[usize],
+        want_jac: bool,
+        sink: &mut crate::solve::BlockSink,
+    ) {
+        eval_tool(
+            self.chain,
+            &self.params,
+            self.data,
+            0.0,
+            x,
+            blocks.iter().copied().enumerate(),
             want_jac,
             sink,
         );

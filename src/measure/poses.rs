@@ -93,7 +93,25 @@ impl Problem for PoseProblem<'_> {
             self.data,
             self.weight,
             x,
-            range,
+            range.map(|i| (i, i)),
+            want_jac,
+            sink,
+        );
+    }
+    fn eval_list(
+        &self,
+        x: &[f64],
+        blocks: &[usize],
+        want_jac: bool,
+        sink: &mut crate::solve::BlockSink,
+    ) {
+        eval_tool(
+            self.chain,
+            &self.params,
+            self.data,
+            self.weight,
+            x,
+            blocks.iter().copied().enumerate(),
             want_jac,
             sink,
         );

@@ -5,9 +5,8 @@
 //! is a [`ToolMeasurements`] implementation: its data, its rows, its residual and its rows of the
 //! Jacobian.
 
-use crate::kinematics::{Chain, Frame, Twist};
+use crate::kinematics::{Chain, Compiled, Frame, Twist};
 use crate::solve::BlockSink;
-use std::ops::Range;
 
 /// Measurements of the tool frame at known joints.
 pub trait ToolMeasurements: Sync {
@@ -30,8 +29,11 @@ pub trait ToolMeasurements: Sync {
     fn jacobian(tw: &[Twist], weight: f64, jac: &mut [f64]);
 }
 
-/// [`crate::solve::Problem::eval`] of tool measurements `data` for the chain elements `params`
-/// of `chain` offset by `x`: the blocks in `range`, with their Jacobian when `want_jac`.
+/// [`crate::solve::Problem::eval`] (and `eval_list`) of tool measurements `data` for the chain
+/// elements `params` of `chain` offset by `x`: the blocks `(sink index, measurement)` of
+/// `blocks`, with their Jacobian when `want_jac`. The perturbed chain is compiled once
+/// ([`Compiled`]: constant rotations' sin/cos once, no allocation per measurement), then walked
+/// once per measurement.
 #[allow(clippy::too_many_arguments)]
 pub fn eval_tool<D: ToolMeasurements>(
     chain: &Chain,
@@ -39,25 +41,26 @@ pub fn eval_tool<D: ToolMeasurements>(
     data: &D,
     weight: f64,
     x: &[f64],
-    range: Range<usize>,
+    blocks: impl Iterator<Item = (usize, usize)>,
     want_jac: bool,
     sink: &mut BlockSink,
 ) {
     let chain = chain.perturbed(params, x);
     let n = params.len();
+    let mut comp = Compiled::new(&chain, if want_jac { params } else { &[] });
     let mut tw = vec![Twist::default(); if want_jac { n } else { 0 }];
     let mut jac = vec![0.0; if want_jac { D::ROWS * n } else { 0 }];
     let mut r = vec![0.0; D::ROWS];
-    for i in range {
+    for (s, i) in blocks {
         let q = data.joints(i);
         let f = if want_jac {
-            let f = chain.fk_jacobian(q, params, &mut tw);
+            let f = comp.fk_jacobian(q, &mut tw);
             D::jacobian(&tw, weight, &mut jac);
             f
         } else {
-            chain.fk(q)
+            comp.fk(q)
         };
         data.residual(i, &f, weight, &mut r);
-        sink(i, &r, &jac);
+        sink(s, &r, &jac);
     }
 }

@@ -1,0 +1,192 @@
+//! A chain compiled for evaluation at many joint values of one chain value: the same arithmetic as
+//! [`Chain::fk`] and [`Chain::fk_jacobian`], bit for bit, with what does not depend on the joints
+//! done once.
+//!
+//! Within one evaluation of many measurements every element without a joint variable is a
+//! constant. Compiling the chain once
+//!
+//! - computes `sin_cos` of every constant rotation (the UR5's 18 of its 24 rotations: its twists,
+//!   Hayati's `beta`s, the base and tool), where [`Chain::fk`] computes them for every point;
+//! - drops the constant elements whose value is exactly zero (a rotation by `+-0` or a
+//!   translation by `+-0` leaves the frame's numbers as they are: `x cos 0 + y sin 0 = x`);
+//! - records which frames the requested derivatives need, so a point writes only those and
+//!   allocates nothing.
+//!
+//! What is not done: folding a run of constant elements into one fixed frame (the UR5's 42
+//! elements would become its 6 joint rotations and 7 frame products). It reassociates the
+//! products, so the poses change in their last bits and so does every number identify prints to
+//! full precision; and a folding prototype measured with `benches/fk.rs` (wall clock, loaded
+//! machine) ran forward kinematics in 0.55 of [`Chain::fk`]'s time, no better than this
+//! compiled chain's 0.55 (CPU time).
+//!
+//! The one difference from [`Chain`]: where a dropped element would have turned an exact `-0.0`
+//! entry into `+0.0`, the compiled chain keeps `-0.0`; no sum of nonzero terms sees the sign.
+
+use super::{Chain, Frame, Op, Twist};
+use nalgebra::Vector3;
+
+/// One step of the compiled forward pass.
+#[derive(Debug, Clone, Copy)]
+enum Step {
+    /// Translation along column `axis` by a constant.
+    Move { axis: usize, v: f64 },
+    /// Rotation mixing columns `i` and `j` by a constant angle (its sine and cosine).
+    Turn { i: usize, j: usize, s: f64, c: f64 },
+    /// An element carrying joint `joint`: `op(value + q[joint])`.
+    Joint { op: Op, value: f64, joint: usize },
+    /// Record the axis (column `axis`) and origin of the current frame for derivative `slot`.
+    Mark { axis: usize, slot: usize },
+}
+
+/// A [`Chain`] compiled for repeated evaluation, and the derivatives with respect to a fixed
+/// list of element values. Build it once per chain value ([`Compiled::new`]) and evaluate it at
+/// many joint values; it holds its own work space (`&mut self`).
+#[derive(Debug, Clone)]
+pub struct Compiled {
+    steps: Vec<Step>,
+    /// Whether derivative `k` is of a rotation.
+    rotation: Vec<bool>,
+    /// Per derivative, the axis and origin recorded by the last pass.
+    marks: Vec<(Vector3<f64>, Vector3<f64>)>,
+}
+
+/// The columns a rotation about `op`'s axis mixes (as [`Frame::apply`]).
+fn columns(op: Op) -> (usize, usize) {
+    match op {
+        Op::Rx => (1, 2),
+        Op::Ry => (2, 0),
+        _ => (0, 1),
+    }
+}
+
+impl Compiled {
+    /// Compile `chain` for the derivatives with respect to the values of the elements `which`
+    /// (in that order, repeats allowed; empty for forward kinematics alone).
+    pub fn new(chain: &Chain, which: &[usize]) -> Self {
+        let mut wanted: Vec<Vec<usize>> = vec![Vec::new(); chain.elements.len()];
+        for (k, &e) in which.iter().enumerate() {
+            wanted[e].push(k);
+        }
+        let mut steps = Vec::with_capacity(chain.elements.len() + which.len());
+        for (e, el) in chain.elements.iter().enumerate() {
+            for &slot in &wanted[e] {
+                steps.push(Step::Mark {
+                    axis: el.op.axis(),
+                    slot,
+                });
+            }
+            // `+ 0.0` as Chain::fk adds for an element without a joint (it turns -0 into +0).
+            let v = el.value + 0.0;
+            let step = match (el.joint, el.op.is_rotation()) {
+                (Some(joint), _) => Step::Joint {
+                    op: el.op,
+                    value: el.value,
+                    joint,
+                },
+                (None, _) if v == 0.0 => continue,
+                (None, false) => Step::Move {
+                    axis: el.op.axis(),
+                    v,
+                },
+                (None, true) => {
+                    let (s, c) = v.sin_cos();
+                    let (i, j) = columns(el.op);
+                    Step::Turn { i, j, s, c }
+                }
+            };
+            steps.push(step);
+        }
+        Compiled {
+            steps,
+            rotation: which
+                .iter()
+                .map(|&e| chain.elements[e].op.is_rotation())
+                .collect(),
+            marks: vec![(Vector3::zeros(), Vector3::zeros()); which.len()],
+        }
+    }
+
+    /// Number of derivatives [`Compiled::fk_jacobian`] writes.
+    pub fn len(&self) -> usize {
+        self.rotation.len()
+    }
+
+    /// True when compiled for forward kinematics alone.
+    pub fn is_empty(&self) -> bool {
+        self.rotation.is_empty()
+    }
+
+    /// The forward pass; records the marks when `mark`.
+    #[inline]
+    fn walk(&mut self, q: &[f64], mark: bool) -> Frame {
+        let mut f = Frame::identity();
+        for step in &self.steps {
+            match *step {
+                Step::Move { axis, v } => f.p += f.r.column(axis) * v,
+                Step::Turn { i, j, s, c } => {
+                    let ci = f.r.column(i).into_owned();
+                    let cj = f.r.column(j).into_owned();
+                    f.r.set_column(i, &(ci * c + cj * s));
+                    f.r.set_column(j, &(cj * c - ci * s));
+                }
+                Step::Joint { op, value, joint } => f.apply(op, value + q[joint]),
+                Step::Mark { axis, slot } => {
+                    if mark {
+                        self.marks[slot] = (f.r.column(axis).into_owned(), f.p);
+                    }
+                }
+            }
+        }
+        f
+    }
+
+    /// The tool frame at joint values `q` (mm or rad): [`Chain::fk`]'s numbers.
+    pub fn fk(&mut self, q: &[f64]) -> Frame {
+        self.walk(q, false)
+    }
+
+    /// The tool frame and the derivative of the tool pose with respect to each compiled element's
+    /// value (written to `out`, in the order given to [`Compiled::new`]): the numbers of
+    /// [`Chain::fk_jacobian`].
+    pub fn fk_jacobian(&mut self, q: &[f64], out: &mut [Twist]) -> Frame {
+        debug_assert_eq!(out.len(), self.marks.len());
+        let f = self.walk(q, true);
+        let tip = f.p;
+        for ((o, &(axis, origin)), &rot) in out.iter_mut().zip(&self.marks).zip(&self.rotation) {
+            *o = if rot {
+                Twist {
+                    lin: axis.cross(&(tip - origin)),
+                    ang: axis,
+                }
+            } else {
+                Twist {
+                    lin: axis,
+                    ang: Vector3::zeros(),
+                }
+            };
+        }
+        f
+    }
+
+    /// The tool point and its derivative with respect to each compiled element's value, written
+    /// row-major as the 3 x [`Compiled::len`] block `jac` (the position rows of
+    /// [`Compiled::fk_jacobian`]; no orientation is formed).
+    pub fn point_jacobian(&mut self, q: &[f64], jac: &mut [f64]) -> Vector3<f64> {
+        let n = self.marks.len();
+        debug_assert_eq!(jac.len(), 3 * n);
+        let tip = self.walk(q, true).p;
+        let (jx, rest) = jac.split_at_mut(n);
+        let (jy, jz) = rest.split_at_mut(n);
+        for (k, (&(axis, origin), &rot)) in self.marks.iter().zip(&self.rotation).enumerate() {
+            let lin = if rot {
+                axis.cross(&(tip - origin))
+            } else {
+                axis
+            };
+            jx[k] = lin.x;
+            jy[k] = lin.y;
+            jz[k] = lin.z;
+        }
+        tip
+    }
+}
