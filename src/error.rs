@@ -151,3 +151,15 @@ impl Error {
 
 /// Result with kincal's error.
 pub type Result<T> = std::result::Result<T, Error>;
+
+/// Byte offset to 1-based (line, column).
+pub(crate) fn line_col(text: &str, offset: usize) -> (u64, u64) {
+    let offset = offset.min(text.len());
+    let before = &text[..offset];
+    let line = before.matches('\n').count() as u64 + 1;
+    let col = before
+        .rfind('\n')
+        .map_or(before.chars().count(), |p| before[p + 1..].chars().count()) as u64
+        + 1;
+    (line, col)
+}

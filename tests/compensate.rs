@@ -178,7 +178,7 @@ fn joint_programs_need_the_nominal_model_and_are_compensated_with_it() {
         &std::fs::read_to_string("tests/data/compensate_program.csv").unwrap(),
         &Q,
     );
-    let base = |r: &Robot| kincal::compensate::base_frame(r);
+    let base = |r: &Robot| r.base_frame();
     for i in 0..out.len() {
         let want = base(&nom)
             .inverse()
@@ -618,8 +618,9 @@ fn identified_robot_moved_with_the_output_arrives_within_the_predicted_error() {
     // Uncompensated: the nominal controller's own inverse kinematics, with the targets placed
     // in its frame as well as the identification could place them (the calibrated base), so
     // that what remains is the kinematic error alone.
-    let to_nominal = kincal::compensate::base_frame(&nominal)
-        .compose(&kincal::compensate::base_frame(&calibrated).inverse());
+    let to_nominal = nominal
+        .base_frame()
+        .compose(&calibrated.base_frame().inverse());
     let nominal_rows: Vec<Vec<f64>> = target_frames
         .iter()
         .map(|f| pose_row(u, &to_nominal.compose(f)))

@@ -119,7 +119,7 @@ pub fn run(a: ReportArgs) -> Result<()> {
             "standard input (-) can be read only once".into(),
         ));
     }
-    let base = crate::compensate::base_frame(&calibrated).inverse();
+    let base = calibrated.base_frame().inverse();
     let mut logs = Vec::new();
     for log in &a.logs {
         let (table, kind) = read_log(&Input::from_arg(log), &nominal, &format)?;

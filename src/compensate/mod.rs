@@ -167,16 +167,6 @@ pub struct Compensator {
     model: Option<crate::model::ErrorModel>,
 }
 
-/// The base transform of a robot (internal units).
-pub fn base_frame(robot: &Robot) -> Frame {
-    let u = &robot.units;
-    let b = &robot.base;
-    Frame::from_pose(
-        [u.len_in(b[0]), u.len_in(b[1]), u.len_in(b[2])],
-        [u.ang_in(b[3]), u.ang_in(b[4]), u.ang_in(b[5])],
-    )
-}
-
 /// Whether joints `q` are within `limits`, after moving revolute joints by whole turns into
 /// their range where that is possible (the same pose, not a clamp).
 fn wrap_into(limits: &[Option<[f64; 2]>], revolute: &[bool], q: &mut [f64]) -> bool {
@@ -233,7 +223,7 @@ impl Compensator {
         assert_eq!(cal.dof(), nom.dof(), "joint counts checked by the caller");
         let n = cal.dof();
         let folded = |r: &Robot| Folded::new(&r.chain()).expect("robot chains keep joint order");
-        let to_nominal = base_frame(nom).compose(&base_frame(cal).inverse());
+        let to_nominal = nom.base_frame().compose(&cal.base_frame().inverse());
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x6b696e63616c);
         let mut starts = vec![vec![0.0; n]];
         starts.extend(crate::simulate::random_configurations(

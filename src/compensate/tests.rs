@@ -239,8 +239,8 @@ fn joint_programs_are_placed_at_the_calibrated_base() {
     let truth = with_errors(&nominal, 14);
     let tc = truth.chain();
     let nc = nominal.chain();
-    let bn = base_frame(&nominal);
-    let bt = base_frame(&truth);
+    let bn = nominal.base_frame();
+    let bt = truth.base_frame();
     let mut comp = Compensator::new(&truth, &nominal, Method::Joint, None);
     for (_, q) in targets(&nominal, 20, 6) {
         let o = comp.compensate(Goal::Program(&q));
@@ -273,7 +273,7 @@ fn pose_loop(name: &str, form: Redefinition, scale: f64) -> (f64, f64) {
     let mut nominal = load(name);
     nominal.base = [10.0, 20.0, -5.0, 0.0, 0.0, 0.0];
     let truth = with_errors_scaled(&nominal, 21, scale);
-    let to_nom = base_frame(&nominal).compose(&base_frame(&truth).inverse());
+    let to_nom = nominal.base_frame().compose(&truth.base_frame().inverse());
     let mut worst = 0.0f64;
     let mut naive = 0.0f64;
     let mut comp = Compensator::new(&truth, &nominal, Method::Pose(form), None);

@@ -400,21 +400,8 @@ pub(crate) fn place_base(
                     "the measured points are (nearly) collinear, so the measurement frame cannot be registered; measure points spread in three dimensions, or give --base fixed if the measurements are in the robot's base frame",
                 )
             })?;
-            let b = robot.base;
-            let old = Frame::from_pose(
-                [u.len_in(b[0]), u.len_in(b[1]), u.len_in(b[2])],
-                [u.ang_in(b[3]), u.ang_in(b[4]), u.ang_in(b[5])],
-            );
-            let p = t.compose(&old).to_pose();
             let mut r = robot.clone();
-            r.base = [
-                u.len_out(p[0]),
-                u.len_out(p[1]),
-                u.len_out(p[2]),
-                u.ang_out(p[3]),
-                u.ang_out(p[4]),
-                u.ang_out(p[5]),
-            ];
+            r.set_base_frame(&t.compose(&robot.base_frame()));
             (r, t)
         }
     };

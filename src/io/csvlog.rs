@@ -3,8 +3,7 @@
 use crate::error::{Error, Location, Result};
 use crate::io::logformat::{detect_delimiter, Expr, LogFormat, NumberReader, Orientation};
 use crate::io::Input;
-use crate::robot::Robot;
-use crate::units::Units;
+use crate::units::{Quantity, Units};
 use std::collections::HashMap;
 use std::io::Read;
 use std::path::Path;
@@ -55,21 +54,24 @@ impl TableSpec {
             .extend(cols.iter().map(|c| c.as_ref().to_string()));
         self
     }
-    /// Read the log in this format, converting its units to `robot`'s file units.
-    pub fn with_format(mut self, format: &LogFormat, robot: &Robot) -> Self {
-        self.scale = Some(format.scales(robot));
-        self.units = Some(robot.units);
+    /// Read the log in this format, converting its units to file units `units`, with joint
+    /// columns `q1..qN` of these quantities (angles for revolute joints). With a robot file:
+    /// `TableSpec::with_format` (in `crate::robot::logs`).
+    pub fn with_format_for(
+        mut self,
+        format: &LogFormat,
+        units: Units,
+        joints: &[Quantity],
+    ) -> Self {
+        self.scale = Some(format.scales_for(units, joints));
+        self.units = Some(units);
         self.format = format.clone();
         self
     }
     /// Read the log in this format, converting its units to `units` with `joints` revolute joint
     /// columns `q1..qN` (for a command that has no robot file).
-    pub fn with_format_units(mut self, format: &LogFormat, units: Units, joints: usize) -> Self {
-        let kinds = vec![crate::robot::JointType::Revolute; joints];
-        self.scale = Some(format.scales_for(units, &kinds));
-        self.units = Some(units);
-        self.format = format.clone();
-        self
+    pub fn with_format_units(self, format: &LogFormat, units: Units, joints: usize) -> Self {
+        self.with_format_for(format, units, &vec![Quantity::Angle; joints])
     }
 }
 

@@ -5,7 +5,6 @@
 //! formats. See `docs/logs.md`.
 
 use crate::error::{Error, Location, Result};
-use crate::robot::{JointType, Robot};
 use crate::units::{AngleUnit, LengthUnit, Quantity, Units};
 use std::collections::HashMap;
 use std::path::Path;
@@ -442,7 +441,7 @@ impl LogFormat {
     /// Parse a log format file's text; `name` names it in messages.
     pub fn from_toml_str(text: &str, name: &str) -> Result<LogFormat> {
         let at = |span: std::ops::Range<usize>, msg: String| {
-            let (l, c) = crate::robot::line_col(text, span.start);
+            let (l, c) = crate::error::line_col(text, span.start);
             Error::input(Location::at(name, l, c.to_string()), msg)
         };
         let raw: FormatToml = toml::from_str(text)
@@ -560,15 +559,10 @@ impl LogFormat {
         self
     }
 
-    /// Factors taking each converted column from the log's unit to the robot file's unit.
-    pub fn scales(&self, robot: &Robot) -> HashMap<String, f64> {
-        let kinds: Vec<JointType> = robot.joints.iter().map(|j| j.kind).collect();
-        self.scales_for(robot.units, &kinds)
-    }
-
-    /// [`LogFormat::scales`] for file units `file` and joints of these kinds (`q1..qN`), without
-    /// a robot file.
-    pub fn scales_for(&self, file: Units, kinds: &[JointType]) -> HashMap<String, f64> {
+    /// Factors taking each converted column from the log's unit to file units `file`, for joint
+    /// columns `q1..qN` of these quantities (angles for revolute joints; a robot's:
+    /// `Robot::joint_quantities`).
+    pub fn scales_for(&self, file: Units, joints: &[Quantity]) -> HashMap<String, f64> {
         let factor = |log: Units, q: Quantity| file.to_file(q, log.to_internal(q, 1.0));
         let mut out = HashMap::new();
         let mut log = file;
@@ -582,13 +576,13 @@ impl LogFormat {
         if let Some(a) = self.joint_unit {
             jlog.angle = a;
         }
-        for (k, kind) in kinds.iter().enumerate() {
+        for (k, kind) in joints.iter().enumerate() {
             let name = format!("q{}", k + 1);
             match kind {
-                JointType::Revolute if self.joint_unit.is_some() => {
+                Quantity::Angle if self.joint_unit.is_some() => {
                     out.insert(name, factor(jlog, Quantity::Angle));
                 }
-                JointType::Prismatic if self.length_unit.is_some() => {
+                Quantity::Length if self.length_unit.is_some() => {
                     out.insert(name, factor(log, Quantity::Length));
                 }
                 _ => {}

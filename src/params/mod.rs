@@ -5,6 +5,7 @@
 //! table, or from the complete default set of [`default_names`].
 
 use crate::error::{Error, Location, Result};
+pub use crate::robot::names::{expand_pattern, glob, naming_hint};
 use crate::robot::{Convention, Param, ParamGroup, ParamId, Robot, RowField};
 use crate::units::Quantity;
 
@@ -57,45 +58,6 @@ impl ParamSet {
             })
             .collect()
     }
-}
-
-/// Glob match with `*` (any run) and `?` (one character).
-pub fn glob(pattern: &str, name: &str) -> bool {
-    fn rec(p: &[char], n: &[char]) -> bool {
-        match (p.first(), n.first()) {
-            (None, None) => true,
-            (Some('*'), _) => rec(&p[1..], n) || (!n.is_empty() && rec(p, &n[1..])),
-            (Some('?'), Some(_)) => rec(&p[1..], &n[1..]),
-            (Some(a), Some(b)) if a == b => rec(&p[1..], &n[1..]),
-            _ => false,
-        }
-    }
-    let p: Vec<char> = pattern.chars().collect();
-    let n: Vec<char> = name.chars().collect();
-    rec(&p, &n)
-}
-
-/// The names among `names` that a pattern (a name or glob) matches.
-pub fn expand_pattern(pattern: &str, names: &[String]) -> Vec<String> {
-    let pattern = pattern.trim();
-    if pattern == "default" || pattern == "all" {
-        return names.to_vec();
-    }
-    names.iter().filter(|n| glob(pattern, n)).cloned().collect()
-}
-
-/// A sentence telling the user how this robot's parameters are named.
-pub fn naming_hint(robot: &Robot) -> String {
-    let names = robot.param_names();
-    let first_joint: Vec<&String> = names
-        .iter()
-        .filter(|n| !n.starts_with("base."))
-        .take(5)
-        .collect();
-    format!(
-        "this robot's parameters are named like {} ... and base.x..base.rz, tool.x..tool.rz (see `kincal robot show`)",
-        first_joint.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", ")
-    )
 }
 
 /// The complete default parameter set: every base and tool parameter and every joint element,
@@ -217,19 +179,4 @@ pub fn select_with_terms(
             .filter(|p| chosen.contains(&p.name))
             .collect(),
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn globs() {
-        assert!(glob("alpha*", "alpha3"));
-        assert!(glob("base.*", "base.rz"));
-        assert!(!glob("base.*", "tool.x"));
-        assert!(glob("a?", "a2"));
-        assert!(!glob("a?", "alpha2"));
-        assert!(glob("*", "x"));
-    }
 }

@@ -5,6 +5,8 @@
 //! (mm, rad) and the list of named [`Param`]s, one per chain element.
 
 pub mod ets;
+mod logs;
+pub mod names;
 mod schema;
 pub mod ur_yaml;
 pub mod urdf;
@@ -160,17 +162,7 @@ pub struct Robot {
     pub path: String,
 }
 
-/// Byte offset to 1-based (line, column).
-pub(crate) fn line_col(text: &str, offset: usize) -> (u64, u64) {
-    let offset = offset.min(text.len());
-    let before = &text[..offset];
-    let line = before.matches('\n').count() as u64 + 1;
-    let col = before
-        .rfind('\n')
-        .map_or(before.chars().count(), |p| before[p + 1..].chars().count()) as u64
-        + 1;
-    (line, col)
-}
+pub(crate) use crate::error::line_col;
 
 /// Largest magnitude of any number in a robot file (its units): beyond it a value is not a
 /// robot's (1e9 mm is 1000 km), and products of such values overflow to infinity.
@@ -498,12 +490,12 @@ impl Robot {
                 let mut list = Vec::new();
                 for p in &idt.get_ref().params {
                     let s = p.get_ref();
-                    if crate::params::expand_pattern(s, &names).is_empty() {
+                    if names::expand_pattern(s, &names).is_empty() {
                         return Err(ctx.at(
                             p.span(),
                             format!(
                                 "[identify] params: no parameter matches '{s}'; {}",
-                                crate::params::naming_hint(&robot)
+                                names::naming_hint(&robot)
                             ),
                         ));
                     }
@@ -555,7 +547,7 @@ impl Robot {
                     v.span(),
                     format!(
                         "{what}: no such parameter in this robot; {}",
-                        crate::params::naming_hint(self)
+                        names::naming_hint(self)
                     ),
                 ));
             }
@@ -743,6 +735,30 @@ impl Robot {
         (Chain::new(el), params)
     }
 
+    /// The base transform (internal units): the measurement frame to the robot's base.
+    pub fn base_frame(&self) -> crate::kinematics::Frame {
+        let u = &self.units;
+        let b = &self.base;
+        crate::kinematics::Frame::from_pose(
+            [u.len_in(b[0]), u.len_in(b[1]), u.len_in(b[2])],
+            [u.ang_in(b[3]), u.ang_in(b[4]), u.ang_in(b[5])],
+        )
+    }
+
+    /// Set the base transform from a frame (internal units), written in file units.
+    pub fn set_base_frame(&mut self, frame: &crate::kinematics::Frame) {
+        let u = self.units;
+        let p = frame.to_pose();
+        self.base = [
+            u.len_out(p[0]),
+            u.len_out(p[1]),
+            u.len_out(p[2]),
+            u.ang_out(p[3]),
+            u.ang_out(p[4]),
+            u.ang_out(p[5]),
+        ];
+    }
+
     /// The compiled chain alone.
     pub fn chain(&self) -> Chain {
         self.compile().0
@@ -768,10 +784,7 @@ impl Robot {
     fn unknown_param(&self, name: &str) -> Error {
         Error::input(
             Location::file(&self.path),
-            format!(
-                "unknown parameter '{name}'; {}",
-                crate::params::naming_hint(self)
-            ),
+            format!("unknown parameter '{name}'; {}", names::naming_hint(self)),
         )
     }
 

@@ -85,7 +85,7 @@ pub fn cube_joints<R: Rng>(
 pub fn default_cube<R: Rng>(robot: &Robot, rng: &mut R) -> Result<(Vector3<f64>, f64)> {
     let reach = robot.chain().reach();
     let size = 0.2 * reach;
-    let base = crate::compensate::base_frame(robot);
+    let base = robot.base_frame();
     for dir in [[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]] {
         for out in [0.4, 0.3, 0.5] {
             for up in [0.2, 0.0, 0.4] {
