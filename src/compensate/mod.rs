@@ -20,13 +20,13 @@
 //! Every result carries the residual the calibrated model predicts and a [`Status`]; nothing is
 //! clamped to the joint limits.
 
-pub mod kin;
+pub mod folded;
 pub mod stream;
 pub mod urscript;
 
 use crate::kinematics::{rpy_from_matrix, Frame, Op};
 use crate::robot::{JointType, Robot};
-use kin::{Folded, Reached, Settings, Solver};
+use folded::{Folded, Reached, Settings, Solver};
 use rand::SeedableRng;
 
 /// How targets are compensated.
@@ -193,7 +193,7 @@ fn wrap_into(limits: &[Option<[f64; 2]>], revolute: &[bool], q: &mut [f64]) -> b
 
 /// The remaining error of `chain` at `q` against `target`.
 fn reach_of(chain: &Folded, target: &Frame, q: &[f64]) -> Reached {
-    let (dp, dr) = kin::pose_error(&chain.fk(q), target);
+    let (dp, dr) = folded::pose_error(&chain.fk(q), target);
     Reached {
         position: dp.norm(),
         rotation: dr.norm(),
@@ -368,7 +368,7 @@ impl Compensator {
         }
         // Continuation along the path from the start's pose to the target.
         let from = chain.fk(&self.q0);
-        let (dp, dr) = kin::pose_error(&from, target);
+        let (dp, dr) = folded::pose_error(&from, target);
         let steps = ((dp.norm() / 50.0).max(dr.norm() / 0.15).ceil() as usize).clamp(2, 200);
         self.qtmp.copy_from_slice(&self.q0);
         let loose = Settings {

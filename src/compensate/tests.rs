@@ -82,7 +82,7 @@ fn conditioning(chain: &Folded, q: &[f64]) -> f64 {
 }
 
 fn dist(a: &Frame, b: &Frame) -> (f64, f64) {
-    let (dp, dr) = kin::pose_error(a, b);
+    let (dp, dr) = folded::pose_error(a, b);
     (dp.norm(), dr.norm())
 }
 
@@ -349,7 +349,7 @@ fn a_redundant_arm_moves_along_its_self_motion_into_the_limits() {
     let folded = Folded::new(&tc).unwrap();
     let limits = truth.limits_internal();
     let revolute = vec![true; 7];
-    let mut solver = kin::Solver::new(7);
+    let mut solver = folded::Solver::new(7);
     let mut comp = Compensator::new(&truth, &nominal, Method::Joint, None);
     let (mut tested, mut repaired) = (0, 0);
     for (i, (target, q_true)) in targets(&truth, 70, 8).into_iter().enumerate() {
@@ -364,7 +364,7 @@ fn a_redundant_arm_moves_along_its_self_motion_into_the_limits() {
             hi + 0.6
         };
         let mut plain = start.clone();
-        let r = solver.solve(&folded, &target, &mut plain, &kin::Settings::default());
+        let r = solver.solve(&folded, &target, &mut plain, &folded::Settings::default());
         if !reached(&r) || wrap_into(&limits, &revolute, &mut plain) {
             continue;
         }
@@ -380,7 +380,7 @@ fn a_redundant_arm_moves_along_its_self_motion_into_the_limits() {
             &folded,
             &target,
             &mut alone,
-            &kin::Settings::default(),
+            &folded::Settings::default(),
             &limits,
             |v| wrap_into(&limits, &revolute, v),
         );
@@ -497,7 +497,7 @@ fn an_arm_of_four_joints_reaches_the_position_and_the_nearest_orientation() {
             assert!((got.p - target.p).norm() < 1e-6);
             // What is left is tilt: no rotation about the tool axis, and about the size of the
             // axis errors (0.05 deg = 8.7e-4 rad).
-            let (_, dr) = kin::pose_error(&got, &target);
+            let (_, dr) = folded::pose_error(&got, &target);
             let about_axis = dr.dot(&got.r.column(2).into_owned());
             assert!(about_axis.abs() < 1e-9, "{about_axis}");
             assert!(
