@@ -161,7 +161,7 @@ fn check_plausible(
     fixed: bool,
 ) -> Result<()> {
     use crate::measure::plausibility;
-    let reach = crate::identify::run::robot_reach(nominal);
+    let reach = nominal.reach();
     plausibility::check_range(table, nominal, reach)?;
     let sample = plausibility::sample_of(
         table,

@@ -704,7 +704,7 @@ fn read_measurements(
         let (p, m) = points_from_table(&table, robot)?;
         (Measurements::Points(p), m)
     };
-    let reach = run::robot_reach(robot);
+    let reach = robot.reach();
     plausibility::check_range(&table, robot, reach)?;
     let n = data.len();
     let sample = plausibility::sample_of(

@@ -273,7 +273,7 @@ fn show(cfg: &ShowConfig) -> String {
         chain: &chain,
         params: cfg.set.elements(),
         data: &poses,
-        weight: chain.reach(),
+        weight: chain.translation_sum(),
     };
     let point_problem = PointProblem {
         chain: &chain,

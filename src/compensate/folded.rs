@@ -4,7 +4,7 @@
 //! [`Folded`] multiplies every run of constant elements of a [`Chain`] into one rigid frame, so
 //! forward kinematics costs one elementary transform and one frame product per joint, whatever
 //! the convention of the robot file (a DH row with Hayati's `beta`, an `ets` link, base and tool
-//! are all constant runs). [`Solver`] is the Levenberg-Marquardt iteration of
+//! are all constant runs). [`IkSolver`] is the Levenberg-Marquardt iteration of
 //! [`crate::kinematics::ik::solve`] (which is Zhong and Lewis's iterative inverse-Jacobian joint
 //! compensation, Section 4 of their paper) on a folded chain, with its work space kept between
 //! calls, so that a stream of targets costs no allocation per target.
@@ -107,7 +107,7 @@ impl Folded {
     }
 }
 
-/// Settings of [`Solver::solve`].
+/// Settings of [`IkSolver::solve`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Settings {
     /// Most iterations.
@@ -131,7 +131,7 @@ impl Default for Settings {
     }
 }
 
-/// What [`Solver::solve`] reached.
+/// What [`IkSolver::solve`] reached.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Reached {
     /// Remaining position error (mm).
@@ -148,7 +148,7 @@ pub struct Reached {
 
 /// Damped least-squares inverse kinematics with a reusable work space.
 #[derive(Debug, Clone)]
-pub struct Solver {
+pub struct IkSolver {
     n: usize,
     lin: Vec<Vector3<f64>>,
     ang: Vec<Vector3<f64>>,
@@ -170,10 +170,10 @@ pub fn pose_error(f: &Frame, target: &Frame) -> (Vector3<f64>, Vector3<f64>) {
     )
 }
 
-impl Solver {
+impl IkSolver {
     /// A solver for chains of `n` joints.
-    pub fn new(n: usize) -> Solver {
-        Solver {
+    pub fn new(n: usize) -> IkSolver {
+        IkSolver {
             n,
             lin: vec![Vector3::zeros(); n],
             ang: vec![Vector3::zeros(); n],
@@ -195,7 +195,7 @@ impl Solver {
     /// probe"). Joint limits are not applied. Returns the remaining error.
     ///
     /// An arm of fewer than six joints cannot have every orientation: after this iteration
-    /// brings it near, [`Solver::solve_position_first`] reaches the position exactly and the
+    /// brings it near, [`IkSolver::solve_position_first`] reaches the position exactly and the
     /// orientation as near as the arm allows.
     pub fn solve(
         &mut self,
@@ -215,7 +215,7 @@ impl Solver {
         }
     }
 
-    /// [`Solver::solve`]'s Levenberg-Marquardt iteration on the weighted pose error.
+    /// [`IkSolver::solve`]'s Levenberg-Marquardt iteration on the weighted pose error.
     fn solve_weighted(
         &mut self,
         chain: &Folded,
@@ -299,7 +299,7 @@ impl Solver {
     /// and Yoshikawa, "Task-priority based redundancy control of robot manipulators", IJRR 6(2),
     /// 1987): `dq = Jp^+ ep + N (Jr N)^+ (er - Jr Jp^+ ep)` with `N = I - Jp^+ Jp`, pseudo-inverses
     /// by SVD. A weighted least-squares solve would give up position for orientation that the arm
-    /// cannot have. `q` starts the iteration (it should come from [`Solver::solve`], which brings
+    /// cannot have. `q` starts the iteration (it should come from [`IkSolver::solve`], which brings
     /// it near); stops when the position is within tolerance and the orientation gradient in the
     /// position's null space vanishes, or after `s.max_iterations`.
     pub fn solve_position_first(
@@ -376,14 +376,14 @@ impl Solver {
     }
 }
 
-impl Solver {
+impl IkSolver {
     /// Self-motion of a redundant chain (more joints than the 6 of a pose) back into its joint
     /// limits while it keeps reaching `target`: the gradient-projection method (Liegeois,
     /// "Automatic supervisory control of the configuration and behavior of multibody
     /// mechanisms", IEEE Trans. SMC 7(12), 1977), `dq = -k (I - J^+ J) grad H` with `H` the sum of
     /// squares of how far each joint is beyond its limits (each range shrunk by 1% at either
     /// end, so that the answer lands inside), each step followed by
-    /// [`Solver::solve`] to remove the second-order drift off the target. `q` must reach the
+    /// [`IkSolver::solve`] to remove the second-order drift off the target. `q` must reach the
     /// target on entry; `in_limits` moves revolute joints by whole turns into range and says
     /// whether every joint is inside. Stops once inside, when `H` stops falling, or after 200
     /// steps. Returns the remaining error of the last solve.
@@ -614,7 +614,7 @@ mod tests {
         for robot in robots() {
             let folded = Folded::new(&robot.chain()).unwrap();
             let n = folded.joints();
-            let mut solver = Solver::new(n);
+            let mut solver = IkSolver::new(n);
             for _ in 0..50 {
                 let truth: Vec<f64> = (0..n).map(|_| rng.gen_range(-2.0..2.0)).collect();
                 let target = folded.fk(&truth);

@@ -26,7 +26,7 @@ pub mod urscript;
 
 use crate::kinematics::{rpy_from_matrix, Frame, Op};
 use crate::robot::{JointType, Robot};
-use folded::{Folded, Reached, Settings, Solver};
+use folded::{Folded, IkSolver, Reached, Settings};
 use rand::SeedableRng;
 
 /// How targets are compensated.
@@ -153,7 +153,7 @@ pub struct Compensator {
     revolute: Vec<bool>,
     method: Method,
     settings: Settings,
-    solver: Solver,
+    solver: IkSolver,
     first: Option<Vec<f64>>,
     prev: Option<Vec<f64>>,
     starts: Vec<Vec<f64>>,
@@ -244,7 +244,7 @@ impl Compensator {
                 .collect(),
             method,
             settings: Settings::default(),
-            solver: Solver::new(n),
+            solver: IkSolver::new(n),
             first,
             prev: None,
             starts,
@@ -325,7 +325,7 @@ impl Compensator {
     }
 
     /// For a redundant arm (more than six joints) whose `q` reaches `target` beyond the joint
-    /// limits: self-motion towards the middle of the limits ([`Solver::centre`]). On success `q`
+    /// limits: self-motion towards the middle of the limits ([`IkSolver::centre`]). On success `q`
     /// is replaced (revolute joints moved by whole turns into range) and true returned.
     fn centre(&mut self, nominal: bool, target: &Frame, q: &mut [f64]) -> bool {
         if q.len() <= 6 {

@@ -349,7 +349,7 @@ fn a_redundant_arm_moves_along_its_self_motion_into_the_limits() {
     let folded = Folded::new(&tc).unwrap();
     let limits = truth.limits_internal();
     let revolute = vec![true; 7];
-    let mut solver = folded::Solver::new(7);
+    let mut solver = folded::IkSolver::new(7);
     let mut comp = Compensator::new(&truth, &nominal, Method::Joint, None);
     let (mut tested, mut repaired) = (0, 0);
     for (i, (target, q_true)) in targets(&truth, 70, 8).into_iter().enumerate() {

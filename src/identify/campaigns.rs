@@ -312,9 +312,7 @@ pub fn identify(
             .filter(|p| p.group == ParamGroup::Base || names.contains(&p.name))
             .collect(),
     };
-    let weight = cfg
-        .orientation_weight
-        .unwrap_or_else(|| run::robot_reach(robot));
+    let weight = cfg.orientation_weight.unwrap_or_else(|| robot.reach());
     let Some(a) = align(robot, &set, data, meta, &train, cfg, weight)? else {
         return run::identify(robot, params, data, meta, cfg);
     };

@@ -17,7 +17,7 @@
 //! rung on every fold.
 
 use super::cv::{self, CvReport, FittedChain, Fitter, ModelFitter};
-use super::run::{self, Config, Measurements};
+use super::run::{Config, Measurements};
 use crate::error::Result;
 use crate::kinematics::Twist;
 use crate::measure::logs::LogMeta;
@@ -278,7 +278,7 @@ pub fn climb(
     weight: f64,
     progress: Progress,
 ) -> Result<(LadderReport, ModelSpec)> {
-    let ridge = model::ridge_weight(cfg.ridge_maps, run::robot_reach(robot));
+    let ridge = model::ridge_weight(cfg.ridge_maps, robot.reach());
     let fitter = |spec: &ModelSpec| ModelFitter {
         robot,
         set,

@@ -225,17 +225,6 @@ impl Outcome {
     }
 }
 
-/// Translations of the joints and tool (mm): the scale of the robot, without its base placement.
-pub fn robot_reach(robot: &Robot) -> f64 {
-    let (chain, params) = robot.compile();
-    params
-        .iter()
-        .filter(|p| p.group != ParamGroup::Base && p.quantity == Quantity::Length)
-        .map(|p| chain.elements[p.element].value.abs())
-        .sum::<f64>()
-        .max(1.0)
-}
-
 /// Run `f` over contiguous chunks of `0..n` (on all cores for large `n`) and collect in order.
 /// The chunks are fixed ([`super::map_chunks`]), not split by the number of cores, so sums over
 /// them are the same bytes on one core or many.
@@ -410,7 +399,7 @@ pub(crate) fn place_base(
         *m = t.transform_point(m);
     }
     // Reachability: the worst measurement against the placed nominal model.
-    let reach = robot_reach(robot);
+    let reach = robot.reach();
     let (worst, dist) = (0..n)
         .map(|i| (i, (model[i] - meas[i]).norm()))
         .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
@@ -517,7 +506,7 @@ pub(crate) fn fit(
             cfg.solver.name()
         )));
     }
-    let ridge = crate::model::ridge_weight(cfg.ridge_maps, robot_reach(start));
+    let ridge = crate::model::ridge_weight(cfg.ridge_maps, start.reach());
     let all = problem_of(train, &chain0, model, set, weight, 0.0);
     let zero = vec![0.0; set.len()];
     let analysis =
@@ -657,7 +646,7 @@ pub fn identify(
     }
     let (start, sp_start) = place_base(robot, train, meta, &train_idx, cfg.base)?;
     let u = robot.units;
-    let weight = cfg.orientation_weight.unwrap_or_else(|| robot_reach(robot));
+    let weight = cfg.orientation_weight.unwrap_or_else(|| robot.reach());
     // The effective parameter set for the base mode.
     let (_, all_params) = robot.compile();
     let mut set = params.clone();
@@ -911,7 +900,7 @@ pub fn identify(
         &geometric.elements(),
         &geometric.names(),
         &joints,
-        robot_reach(robot),
+        robot.reach(),
         u,
     ) {
         Some(w) if status != Status::WorseThanStart => {

@@ -195,9 +195,10 @@ impl Chain {
         c
     }
 
-    /// A characteristic length of the chain (mm): the sum of its constant translations, at least
-    /// 1 mm. Used to weigh orientation against position.
-    pub fn reach(&self) -> f64 {
+    /// A characteristic length of the chain (mm): the sum of its constant translations, base
+    /// and tool included, at least 1 mm. Not the arm's reach ([`crate::robot::Robot::reach`],
+    /// which leaves the base placement out).
+    pub fn translation_sum(&self) -> f64 {
         self.elements
             .iter()
             .filter(|e| !e.op.is_rotation())

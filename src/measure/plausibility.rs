@@ -236,7 +236,7 @@ pub fn check_units(
     }
     let idx = crate::identify::sample_blocks(n, SAMPLE_ROWS);
     let chain = robot.chain();
-    let reach = crate::identify::run::robot_reach(robot);
+    let reach = robot.reach();
     let u = robot.units;
     let joints: Vec<Vec<f64>> = idx.iter().map(|&i| sample.joints[i].to_vec()).collect();
     let points: Vec<Vector3<f64>> = idx.iter().map(|&i| sample.points[i]).collect();

@@ -128,7 +128,7 @@ pub fn pool<R: Rng>(
     rng: &mut R,
 ) -> Pool {
     let chain = robot.chain();
-    let reach = crate::identify::run::robot_reach(robot);
+    let reach = robot.reach();
     let mut out = Pool {
         configs: Vec::with_capacity(size),
         drawn: 0,
@@ -198,7 +198,7 @@ mod tests {
     fn constraints_reject_what_they_say() {
         let robot = ur5();
         let chain = robot.chain();
-        let reach = crate::identify::run::robot_reach(&robot);
+        let reach = robot.reach();
         let q = vec![0.3, -1.0, 1.2, -0.4, 1.1, 0.2];
         let p = chain.fk(&q).p;
         let c = Constraints {
@@ -250,7 +250,7 @@ mod tests {
     fn sigma_min_is_zero_at_a_singularity() {
         let robot = ur5();
         let chain = robot.chain();
-        let reach = crate::identify::run::robot_reach(&robot);
+        let reach = robot.reach();
         // Wrist singularity of the UR5: q5 = 0 aligns the axes of joints 4 and 6.
         let sing = joint_sigma_min(&chain, &[0.3, -1.0, 1.2, -0.4, 0.0, 0.2], reach);
         let ok = joint_sigma_min(&chain, &[0.3, -1.0, 1.2, -0.4, 1.1, 0.2], reach);

@@ -25,7 +25,7 @@ pub use file::{csv, read_configurations, Configurations};
 
 use crate::error::{Error, Result};
 use crate::identify::identifiability::{self, Observability, Unidentifiable};
-use crate::identify::run::{robot_reach, BaseMode, MeasureKind, Measurements};
+use crate::identify::run::{BaseMode, MeasureKind, Measurements};
 use crate::measure::{Points, Poses};
 use crate::params::ParamSet;
 use crate::robot::{ParamGroup, Robot};
@@ -219,7 +219,7 @@ pub fn setup(robot: &Robot, cfg: &Config, pool: &[Vec<f64>]) -> Result<Setup> {
     if set.is_empty() {
         return Err(Error::Usage("no free parameters to plan for".into()));
     }
-    let weight = cfg.orientation_weight.unwrap_or_else(|| robot_reach(robot));
+    let weight = cfg.orientation_weight.unwrap_or_else(|| robot.reach());
     let chain = robot.chain();
     let data = placeholder(cfg.measure, robot.dof(), pool);
     let problem = data.problem(&chain, set.elements(), weight);

@@ -164,6 +164,19 @@ pub struct Robot {
 
 pub(crate) use crate::error::line_col;
 
+/// The field of a dh or mdh row a [`RowField`] names; `None` for an ets row and for `beta` of an
+/// mdh row.
+fn row_field(row: &mut Joint, f: RowField) -> Option<&mut f64> {
+    match (row.convention, f) {
+        (Convention::Ets, _) | (Convention::Mdh, RowField::Beta) => None,
+        (_, RowField::A) => Some(&mut row.a),
+        (_, RowField::D) => Some(&mut row.d),
+        (_, RowField::Alpha) => Some(&mut row.alpha),
+        (_, RowField::Theta) => Some(&mut row.theta),
+        (Convention::Dh, RowField::Beta) => Some(&mut row.beta),
+    }
+}
+
 /// Largest magnitude of any number in a robot file (its units): beyond it a value is not a
 /// robot's (1e9 mm is 1000 km), and products of such values overflow to infinity.
 const MAX_VALUE: f64 = 1e9;
@@ -735,6 +748,20 @@ impl Robot {
         (Chain::new(el), params)
     }
 
+    /// The arm's reach (mm): the sum of the constant translations of its joint rows and tool,
+    /// without the base placement (which says where the arm stands, not how large it is), at
+    /// least 1 mm. The scale of the robot: the default orientation weight of pose logs, the
+    /// bound of a plausible measurement. (Not [`Chain::translation_sum`], which counts the base.)
+    pub fn reach(&self) -> f64 {
+        let (chain, params) = self.compile();
+        params
+            .iter()
+            .filter(|p| p.group != ParamGroup::Base && p.quantity == Quantity::Length)
+            .map(|p| chain.elements[p.element].value.abs())
+            .sum::<f64>()
+            .max(1.0)
+    }
+
     /// The base transform (internal units): the measurement frame to the robot's base.
     pub fn base_frame(&self) -> crate::kinematics::Frame {
         let u = &self.units;
@@ -792,26 +819,16 @@ impl Robot {
     /// ([`ParamId::Term`]) and for a handle of a differently built robot.
     pub fn value(&self, id: ParamId) -> Option<f64> {
         match id {
-            ParamId::Base(i) => self.base.get(i).copied(),
-            ParamId::Tool(i) => self.tool.get(i).copied(),
-            ParamId::Row(j, f) => {
-                let row = self.joints.get(j)?;
-                match (row.convention, f) {
-                    (Convention::Ets, _) => None,
-                    (_, RowField::A) => Some(row.a),
-                    (_, RowField::D) => Some(row.d),
-                    (_, RowField::Alpha) => Some(row.alpha),
-                    (_, RowField::Theta) => Some(row.theta),
-                    (Convention::Dh, RowField::Beta) => Some(row.beta),
-                    (Convention::Mdh, RowField::Beta) => None,
-                }
-            }
+            // A dh or mdh row holds no chain: the copy allocates nothing.
+            ParamId::Row(j, f) => row_field(&mut self.joints.get(j)?.clone(), f).copied(),
             ParamId::Ets(j, k) => {
                 let row = self.joints.get(j)?;
                 (row.convention == Convention::Ets)
                     .then(|| row.chain.get(k).map(|e| e.value))
                     .flatten()
             }
+            ParamId::Base(i) => self.base.get(i).copied(),
+            ParamId::Tool(i) => self.tool.get(i).copied(),
             ParamId::Term(_) => None,
         }
     }
@@ -819,20 +836,7 @@ impl Robot {
     /// Mutable access to a parameter's value (file units); `None` as for [`Robot::value`].
     fn slot_mut(&mut self, id: ParamId) -> Option<&mut f64> {
         match id {
-            ParamId::Base(i) => self.base.get_mut(i),
-            ParamId::Tool(i) => self.tool.get_mut(i),
-            ParamId::Row(j, f) => {
-                let row = self.joints.get_mut(j)?;
-                match (row.convention, f) {
-                    (Convention::Ets, _) => None,
-                    (_, RowField::A) => Some(&mut row.a),
-                    (_, RowField::D) => Some(&mut row.d),
-                    (_, RowField::Alpha) => Some(&mut row.alpha),
-                    (_, RowField::Theta) => Some(&mut row.theta),
-                    (Convention::Dh, RowField::Beta) => Some(&mut row.beta),
-                    (Convention::Mdh, RowField::Beta) => None,
-                }
-            }
+            ParamId::Row(j, f) => row_field(self.joints.get_mut(j)?, f),
             ParamId::Ets(j, k) => {
                 let row = self.joints.get_mut(j)?;
                 if row.convention != Convention::Ets {
@@ -840,6 +844,8 @@ impl Robot {
                 }
                 row.chain.get_mut(k).map(|e| &mut e.value)
             }
+            ParamId::Base(i) => self.base.get_mut(i),
+            ParamId::Tool(i) => self.tool.get_mut(i),
             ParamId::Term(_) => None,
         }
     }

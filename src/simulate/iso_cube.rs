@@ -83,7 +83,7 @@ pub fn cube_joints<R: Rng>(
 /// that length out and 20 %, 0 % or 40 % up, the first where all five poses are reachable with
 /// one orientation. Returns the centre (world frame) and edge, internal units.
 pub fn default_cube<R: Rng>(robot: &Robot, rng: &mut R) -> Result<(Vector3<f64>, f64)> {
-    let reach = robot.chain().reach();
+    let reach = robot.chain().translation_sum();
     let size = 0.2 * reach;
     let base = robot.base_frame();
     for dir in [[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]] {

@@ -388,7 +388,7 @@ pub fn identify_planes(
         &elements,
         &free.names(),
         &joints,
-        run::robot_reach(robot),
+        robot.reach(),
         u,
     ) {
         Some(w) if status != Status::WorseThanStart => {
