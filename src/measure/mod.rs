@@ -1,14 +1,18 @@
-//! Measurements and their residuals: each kind implements [`crate::identify::Problem`].
+//! Measurements and their residuals: each kind implements [`crate::solve::Problem`].
 //!
 //! Residuals are `model - measured` and the Jacobian is the derivative of the model with respect
-//! to the free parameters (chain element values, in mm and rad).
+//! to the free parameters (chain element values, in mm and rad). This module sits between the
+//! commands (`identify`, `evaluate`, ...) and the problem definition and solvers of
+//! [`crate::solve`]; it imports nothing from above.
 
 pub mod logs;
 pub mod planes;
 pub mod plausibility;
 pub mod points;
 pub mod poses;
+pub mod registered;
 
 pub use planes::{Planes, Touches};
 pub use points::{PointProblem, Points};
 pub use poses::{PoseProblem, Poses};
+pub use registered::RegisteredPoints;
