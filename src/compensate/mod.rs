@@ -20,13 +20,13 @@
 //! Every result carries the residual the calibrated model predicts and a [`Status`]; nothing is
 //! clamped to the joint limits.
 
-pub mod kin;
+pub mod folded;
 pub mod stream;
 pub mod urscript;
 
 use crate::kinematics::{rpy_from_matrix, Frame, Op};
 use crate::robot::{JointType, Robot};
-use kin::{Folded, Reached, Settings, Solver};
+use folded::{Folded, IkSolver, Reached, Settings};
 use rand::SeedableRng;
 
 /// How targets are compensated.
@@ -156,7 +156,7 @@ pub struct Compensator {
     revolute: Vec<bool>,
     method: Method,
     settings: Settings,
-    solver: Solver,
+    solver: IkSolver,
     first: Option<Vec<f64>>,
     prev: Option<Vec<f64>>,
     starts: Vec<Vec<f64>>,
@@ -174,16 +174,6 @@ pub struct Compensator {
     /// its error maps were fitted on: (count, first row 0-based, range).
     rows: usize,
     outside: std::collections::BTreeMap<usize, (usize, usize, [f64; 2])>,
-}
-
-/// The base transform of a robot (internal units).
-pub fn base_frame(robot: &Robot) -> Frame {
-    let u = &robot.units;
-    let b = &robot.base;
-    Frame::from_pose(
-        [u.len_in(b[0]), u.len_in(b[1]), u.len_in(b[2])],
-        [u.ang_in(b[3]), u.ang_in(b[4]), u.ang_in(b[5])],
-    )
 }
 
 /// Whether joints `q` are within `limits`, after moving revolute joints by whole turns into
@@ -212,7 +202,7 @@ fn wrap_into(limits: &[Option<[f64; 2]>], revolute: &[bool], q: &mut [f64]) -> b
 
 /// The remaining error of `chain` at `q` against `target`.
 fn reach_of(chain: &Folded, target: &Frame, q: &[f64]) -> Reached {
-    let (dp, dr) = kin::pose_error(&chain.fk(q), target);
+    let (dp, dr) = folded::pose_error(&chain.fk(q), target);
     Reached {
         position: dp.norm(),
         rotation: dr.norm(),
@@ -242,7 +232,7 @@ impl Compensator {
         assert_eq!(cal.dof(), nom.dof(), "joint counts checked by the caller");
         let n = cal.dof();
         let folded = |r: &Robot| Folded::new(&r.chain()).expect("robot chains keep joint order");
-        let to_nominal = base_frame(nom).compose(&base_frame(cal).inverse());
+        let to_nominal = nom.base_frame().compose(&cal.base_frame().inverse());
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x6b696e63616c);
         let mut starts = vec![vec![0.0; n]];
         starts.extend(crate::simulate::random_configurations(
@@ -263,7 +253,7 @@ impl Compensator {
                 .collect(),
             method,
             settings: Settings::default(),
-            solver: Solver::new(n),
+            solver: IkSolver::new(n),
             first,
             prev: None,
             starts,
@@ -290,7 +280,7 @@ impl Compensator {
 
     /// The remaining error of the calibrated robot (with its error model) at commands `q`.
     fn cal_reach(&self, target: &Frame, q: &[f64]) -> Reached {
-        let (dp, dr) = kin::pose_error(&self.cal_fk(q), target);
+        let (dp, dr) = folded::pose_error(&self.cal_fk(q), target);
         Reached {
             position: dp.norm(),
             rotation: dr.norm(),
@@ -430,7 +420,7 @@ impl Compensator {
     }
 
     /// For a redundant arm (more than six joints) whose `q` reaches `target` beyond the joint
-    /// limits: self-motion towards the middle of the limits ([`Solver::centre`]). On success `q`
+    /// limits: self-motion towards the middle of the limits ([`IkSolver::centre`]). On success `q`
     /// is replaced (revolute joints moved by whole turns into range) and true returned.
     fn centre(&mut self, nominal: bool, target: &Frame, q: &mut [f64]) -> bool {
         if q.len() <= 6 {
@@ -473,7 +463,7 @@ impl Compensator {
         }
         // Continuation along the path from the start's pose to the target.
         let from = chain.fk(&self.q0);
-        let (dp, dr) = kin::pose_error(&from, target);
+        let (dp, dr) = folded::pose_error(&from, target);
         let steps = ((dp.norm() / 50.0).max(dr.norm() / 0.15).ceil() as usize).clamp(2, 200);
         self.qtmp.copy_from_slice(&self.q0);
         let loose = Settings {

@@ -82,7 +82,7 @@ fn conditioning(chain: &Folded, q: &[f64]) -> f64 {
 }
 
 fn dist(a: &Frame, b: &Frame) -> (f64, f64) {
-    let (dp, dr) = kin::pose_error(a, b);
+    let (dp, dr) = folded::pose_error(a, b);
     (dp.norm(), dr.norm())
 }
 
@@ -239,8 +239,8 @@ fn joint_programs_are_placed_at_the_calibrated_base() {
     let truth = with_errors(&nominal, 14);
     let tc = truth.chain();
     let nc = nominal.chain();
-    let bn = base_frame(&nominal);
-    let bt = base_frame(&truth);
+    let bn = nominal.base_frame();
+    let bt = truth.base_frame();
     let mut comp = Compensator::new(&truth, &nominal, Method::Joint, None);
     for (_, q) in targets(&nominal, 20, 6) {
         let o = comp.compensate(Goal::Program(&q));
@@ -273,7 +273,7 @@ fn pose_loop(name: &str, form: Redefinition, scale: f64) -> (f64, f64) {
     let mut nominal = load(name);
     nominal.base = [10.0, 20.0, -5.0, 0.0, 0.0, 0.0];
     let truth = with_errors_scaled(&nominal, 21, scale);
-    let to_nom = base_frame(&nominal).compose(&base_frame(&truth).inverse());
+    let to_nom = nominal.base_frame().compose(&truth.base_frame().inverse());
     let mut worst = 0.0f64;
     let mut naive = 0.0f64;
     let mut comp = Compensator::new(&truth, &nominal, Method::Pose(form), None);
@@ -349,7 +349,7 @@ fn a_redundant_arm_moves_along_its_self_motion_into_the_limits() {
     let folded = Folded::new(&tc).unwrap();
     let limits = truth.limits_internal();
     let revolute = vec![true; 7];
-    let mut solver = kin::Solver::new(7);
+    let mut solver = folded::IkSolver::new(7);
     let mut comp = Compensator::new(&truth, &nominal, Method::Joint, None);
     let (mut tested, mut repaired) = (0, 0);
     for (i, (target, q_true)) in targets(&truth, 70, 8).into_iter().enumerate() {
@@ -364,7 +364,7 @@ fn a_redundant_arm_moves_along_its_self_motion_into_the_limits() {
             hi + 0.6
         };
         let mut plain = start.clone();
-        let r = solver.solve(&folded, &target, &mut plain, &kin::Settings::default());
+        let r = solver.solve(&folded, &target, &mut plain, &folded::Settings::default());
         if !reached(&r) || wrap_into(&limits, &revolute, &mut plain) {
             continue;
         }
@@ -380,7 +380,7 @@ fn a_redundant_arm_moves_along_its_self_motion_into_the_limits() {
             &folded,
             &target,
             &mut alone,
-            &kin::Settings::default(),
+            &folded::Settings::default(),
             &limits,
             |v| wrap_into(&limits, &revolute, v),
         );
@@ -497,7 +497,7 @@ fn an_arm_of_four_joints_reaches_the_position_and_the_nearest_orientation() {
             assert!((got.p - target.p).norm() < 1e-6);
             // What is left is tilt: no rotation about the tool axis, and about the size of the
             // axis errors (0.05 deg = 8.7e-4 rad).
-            let (_, dr) = kin::pose_error(&got, &target);
+            let (_, dr) = folded::pose_error(&got, &target);
             let about_axis = dr.dot(&got.r.column(2).into_owned());
             assert!(about_axis.abs() < 1e-9, "{about_axis}");
             assert!(

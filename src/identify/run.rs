@@ -226,8 +226,6 @@ impl Outcome {
     }
 }
 
-pub use crate::measure::robot_reach;
-
 /// Run `f` over contiguous chunks of `0..n` (on all cores for large `n`) and collect in order.
 /// The chunks are fixed ([`super::map_chunks`]), not split by the number of cores, so sums over
 /// them are the same bytes on one core or many.
@@ -402,21 +400,8 @@ pub(crate) fn place_base(
                     "the measured points are (nearly) collinear, so the measurement frame cannot be registered; measure points spread in three dimensions, or give --base fixed if the measurements are in the robot's base frame",
                 )
             })?;
-            let b = robot.base;
-            let old = Frame::from_pose(
-                [u.len_in(b[0]), u.len_in(b[1]), u.len_in(b[2])],
-                [u.ang_in(b[3]), u.ang_in(b[4]), u.ang_in(b[5])],
-            );
-            let p = t.compose(&old).to_pose();
             let mut r = robot.clone();
-            r.base = [
-                u.len_out(p[0]),
-                u.len_out(p[1]),
-                u.len_out(p[2]),
-                u.ang_out(p[3]),
-                u.ang_out(p[4]),
-                u.ang_out(p[5]),
-            ];
+            r.set_base_frame(&t.compose(&robot.base_frame()));
             (r, t)
         }
     };
@@ -425,7 +410,7 @@ pub(crate) fn place_base(
         *m = t.transform_point(m);
     }
     // Reachability: the worst measurement against the placed nominal model.
-    let reach = robot_reach(robot);
+    let reach = robot.reach();
     let (worst, dist) = (0..n)
         .map(|i| (i, (model[i] - meas[i]).norm()))
         .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
@@ -531,7 +516,7 @@ pub(crate) fn fit(
             cfg.solver.name()
         )));
     }
-    let ridge = crate::model::ridge_weight(cfg.ridge_maps, robot_reach(start));
+    let ridge = crate::model::ridge_weight(cfg.ridge_maps, start.reach());
     let all = problem_of(train, &chain0, model, set, weight, 0.0);
     let zero = vec![0.0; set.len()];
     let analysis = identifiability::rank_problem(all.as_ref(), &zero, &set.params, cfg.tolerance);
@@ -662,7 +647,7 @@ pub fn identify(
     }
     let (start, sp_start) = place_base(robot, train, meta, &train_idx, cfg.base)?;
     let u = robot.units;
-    let weight = cfg.orientation_weight.unwrap_or_else(|| robot_reach(robot));
+    let weight = cfg.orientation_weight.unwrap_or_else(|| robot.reach());
     // The effective parameter set for the base mode.
     let (_, all_params) = robot.compile();
     let mut set = params.clone();
@@ -916,7 +901,7 @@ pub fn identify(
         &geometric.elements(),
         &geometric.names(),
         &joints,
-        robot_reach(robot),
+        robot.reach(),
         u,
     ) {
         Some(w) if status != Status::WorseThanStart => {

@@ -18,17 +18,3 @@ pub use points::{PointProblem, Points};
 pub use poses::{PoseProblem, Poses};
 pub use registered::RegisteredPoints;
 pub use tool::ToolMeasurements;
-
-use crate::robot::{ParamGroup, Robot};
-use crate::units::Quantity;
-
-/// Translations of the joints and tool (mm): the scale of the robot, without its base placement.
-pub fn robot_reach(robot: &Robot) -> f64 {
-    let (chain, params) = robot.compile();
-    params
-        .iter()
-        .filter(|p| p.group != ParamGroup::Base && p.quantity == Quantity::Length)
-        .map(|p| chain.elements[p.element].value.abs())
-        .sum::<f64>()
-        .max(1.0)
-}

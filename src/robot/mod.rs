@@ -5,6 +5,8 @@
 //! (mm, rad) and the list of named [`Param`]s, one per chain element.
 
 pub mod ets;
+mod logs;
+pub mod names;
 mod schema;
 pub mod ur_yaml;
 pub mod urdf;
@@ -160,16 +162,19 @@ pub struct Robot {
     pub path: String,
 }
 
-/// Byte offset to 1-based (line, column).
-pub(crate) fn line_col(text: &str, offset: usize) -> (u64, u64) {
-    let offset = offset.min(text.len());
-    let before = &text[..offset];
-    let line = before.matches('\n').count() as u64 + 1;
-    let col = before
-        .rfind('\n')
-        .map_or(before.chars().count(), |p| before[p + 1..].chars().count()) as u64
-        + 1;
-    (line, col)
+pub(crate) use crate::error::line_col;
+
+/// The field of a dh or mdh row a [`RowField`] names; `None` for an ets row and for `beta` of an
+/// mdh row.
+fn row_field(row: &mut Joint, f: RowField) -> Option<&mut f64> {
+    match (row.convention, f) {
+        (Convention::Ets, _) | (Convention::Mdh, RowField::Beta) => None,
+        (_, RowField::A) => Some(&mut row.a),
+        (_, RowField::D) => Some(&mut row.d),
+        (_, RowField::Alpha) => Some(&mut row.alpha),
+        (_, RowField::Theta) => Some(&mut row.theta),
+        (Convention::Dh, RowField::Beta) => Some(&mut row.beta),
+    }
 }
 
 /// Largest magnitude of any number in a robot file (its units): beyond it a value is not a
@@ -498,12 +503,12 @@ impl Robot {
                 let mut list = Vec::new();
                 for p in &idt.get_ref().params {
                     let s = p.get_ref();
-                    if crate::params::expand_pattern(s, &names).is_empty() {
+                    if names::expand_pattern(s, &names).is_empty() {
                         return Err(ctx.at(
                             p.span(),
                             format!(
                                 "[identify] params: no parameter matches '{s}'; {}",
-                                crate::params::naming_hint(&robot)
+                                names::naming_hint(&robot)
                             ),
                         ));
                     }
@@ -555,7 +560,7 @@ impl Robot {
                     v.span(),
                     format!(
                         "{what}: no such parameter in this robot; {}",
-                        crate::params::naming_hint(self)
+                        names::naming_hint(self)
                     ),
                 ));
             }
@@ -743,6 +748,44 @@ impl Robot {
         (Chain::new(el), params)
     }
 
+    /// The arm's reach (mm): the sum of the constant translations of its joint rows and tool,
+    /// without the base placement (which says where the arm stands, not how large it is), at
+    /// least 1 mm. The scale of the robot: the default orientation weight of pose logs, the
+    /// bound of a plausible measurement. (Not [`Chain::translation_sum`], which counts the base.)
+    pub fn reach(&self) -> f64 {
+        let (chain, params) = self.compile();
+        params
+            .iter()
+            .filter(|p| p.group != ParamGroup::Base && p.quantity == Quantity::Length)
+            .map(|p| chain.elements[p.element].value.abs())
+            .sum::<f64>()
+            .max(1.0)
+    }
+
+    /// The base transform (internal units): the measurement frame to the robot's base.
+    pub fn base_frame(&self) -> crate::kinematics::Frame {
+        let u = &self.units;
+        let b = &self.base;
+        crate::kinematics::Frame::from_pose(
+            [u.len_in(b[0]), u.len_in(b[1]), u.len_in(b[2])],
+            [u.ang_in(b[3]), u.ang_in(b[4]), u.ang_in(b[5])],
+        )
+    }
+
+    /// Set the base transform from a frame (internal units), written in file units.
+    pub fn set_base_frame(&mut self, frame: &crate::kinematics::Frame) {
+        let u = self.units;
+        let p = frame.to_pose();
+        self.base = [
+            u.len_out(p[0]),
+            u.len_out(p[1]),
+            u.len_out(p[2]),
+            u.ang_out(p[3]),
+            u.ang_out(p[4]),
+            u.ang_out(p[5]),
+        ];
+    }
+
     /// The compiled chain alone.
     pub fn chain(&self) -> Chain {
         self.compile().0
@@ -768,10 +811,7 @@ impl Robot {
     fn unknown_param(&self, name: &str) -> Error {
         Error::input(
             Location::file(&self.path),
-            format!(
-                "unknown parameter '{name}'; {}",
-                crate::params::naming_hint(self)
-            ),
+            format!("unknown parameter '{name}'; {}", names::naming_hint(self)),
         )
     }
 
@@ -779,26 +819,16 @@ impl Robot {
     /// ([`ParamId::Term`]) and for a handle of a differently built robot.
     pub fn value(&self, id: ParamId) -> Option<f64> {
         match id {
-            ParamId::Base(i) => self.base.get(i).copied(),
-            ParamId::Tool(i) => self.tool.get(i).copied(),
-            ParamId::Row(j, f) => {
-                let row = self.joints.get(j)?;
-                match (row.convention, f) {
-                    (Convention::Ets, _) => None,
-                    (_, RowField::A) => Some(row.a),
-                    (_, RowField::D) => Some(row.d),
-                    (_, RowField::Alpha) => Some(row.alpha),
-                    (_, RowField::Theta) => Some(row.theta),
-                    (Convention::Dh, RowField::Beta) => Some(row.beta),
-                    (Convention::Mdh, RowField::Beta) => None,
-                }
-            }
+            // A dh or mdh row holds no chain: the copy allocates nothing.
+            ParamId::Row(j, f) => row_field(&mut self.joints.get(j)?.clone(), f).copied(),
             ParamId::Ets(j, k) => {
                 let row = self.joints.get(j)?;
                 (row.convention == Convention::Ets)
                     .then(|| row.chain.get(k).map(|e| e.value))
                     .flatten()
             }
+            ParamId::Base(i) => self.base.get(i).copied(),
+            ParamId::Tool(i) => self.tool.get(i).copied(),
             ParamId::Term(_) => None,
         }
     }
@@ -806,20 +836,7 @@ impl Robot {
     /// Mutable access to a parameter's value (file units); `None` as for [`Robot::value`].
     fn slot_mut(&mut self, id: ParamId) -> Option<&mut f64> {
         match id {
-            ParamId::Base(i) => self.base.get_mut(i),
-            ParamId::Tool(i) => self.tool.get_mut(i),
-            ParamId::Row(j, f) => {
-                let row = self.joints.get_mut(j)?;
-                match (row.convention, f) {
-                    (Convention::Ets, _) => None,
-                    (_, RowField::A) => Some(&mut row.a),
-                    (_, RowField::D) => Some(&mut row.d),
-                    (_, RowField::Alpha) => Some(&mut row.alpha),
-                    (_, RowField::Theta) => Some(&mut row.theta),
-                    (Convention::Dh, RowField::Beta) => Some(&mut row.beta),
-                    (Convention::Mdh, RowField::Beta) => None,
-                }
-            }
+            ParamId::Row(j, f) => row_field(self.joints.get_mut(j)?, f),
             ParamId::Ets(j, k) => {
                 let row = self.joints.get_mut(j)?;
                 if row.convention != Convention::Ets {
@@ -827,6 +844,8 @@ impl Robot {
                 }
                 row.chain.get_mut(k).map(|e| &mut e.value)
             }
+            ParamId::Base(i) => self.base.get_mut(i),
+            ParamId::Tool(i) => self.tool.get_mut(i),
             ParamId::Term(_) => None,
         }
     }
