@@ -128,7 +128,20 @@ impl ModelFitter<'_> {
             set.params.retain(|p| !self.exclude.contains(&p.name));
             set
         };
+        // A fold of a ladder rung frees only what the whole training split identified: it needs
+        // neither the identifiability analysis nor the outlier search of a full fit.
+        let lean = self.keep.is_some() && !self.cfg.solver.is_metaheuristic();
         let r = match self.terms.as_ref().filter(|t| !t.is_geometric()) {
+            None if lean => {
+                let set = keep(geometric);
+                return self.fit_identified(&start, set, None, train, meta);
+            }
+            Some(spec) if lean => {
+                let em = ErrorModel::for_data(self.robot, spec, train)?;
+                let mut set = geometric;
+                set.params.extend(em.params());
+                return self.fit_identified(&start, keep(set), Some(em), train, meta);
+            }
             None => {
                 let cfg = Config {
                     model: None,
@@ -160,6 +173,73 @@ impl ModelFitter<'_> {
             parameters: r.identified.len(),
             identified: r.identified.names(),
             unidentifiable: r.unidentifiable.iter().map(|u| u.name.clone()).collect(),
+        })
+    }
+}
+
+impl ModelFitter<'_> {
+    /// Fit the parameters `set`, all taken as identifiable, from the placed robot `start`: the
+    /// configured solver and loss on the problem of `run::fit`, without its identifiability
+    /// analysis, outlier search or residual norms (the folds of a rung use only the fitted model).
+    /// Falls back to `run::fit` where there are fewer equations than parameters, for its message.
+    fn fit_identified(
+        &self,
+        start: &Robot,
+        set: ParamSet,
+        model: Option<ErrorModel>,
+        train: &Measurements,
+        meta: &LogMeta,
+    ) -> Result<FittedChain> {
+        let rows = train.len() * train.rows_per_measurement();
+        if set.is_empty() || rows < set.len() {
+            let cfg = Config {
+                model,
+                ..self.cfg.clone()
+            };
+            let r = run::fit(start, &set, train, self.weight, &cfg, &meta.source)?;
+            return Ok(FittedChain {
+                chain: r.chain,
+                model: r.model,
+                parameters: r.identified.len(),
+                identified: r.identified.names(),
+                unidentifiable: r.unidentifiable.iter().map(|u| u.name.clone()).collect(),
+            });
+        }
+        let chain0 = start.chain();
+        let x0 = vec![0.0; set.len()];
+        let solve = |p: &dyn super::Problem| {
+            super::robust::solve(
+                self.cfg.solver,
+                p,
+                &x0,
+                train.len(),
+                &self.cfg.options,
+                &self.cfg.robust,
+            )
+            .map(|r| r.0)
+        };
+        let (chain, model) = match model {
+            Some(m) => {
+                let ridge =
+                    crate::model::ridge_weight(self.cfg.ridge_maps, run::robot_reach(start));
+                let p =
+                    crate::model::ModelProblem::new(&chain0, &m, &set, train, self.weight, ridge);
+                let sol = solve(&p)?;
+                let (chain, coef) = p.at(&sol.x);
+                (chain, Some(ErrorModel { coef, ..m.clone() }))
+            }
+            None => {
+                let p = train.problem(&chain0, set.elements(), self.weight);
+                let sol = solve(p.as_ref())?;
+                (chain0.perturbed(&set.elements(), &sol.x), None)
+            }
+        };
+        Ok(FittedChain {
+            chain,
+            model,
+            parameters: set.len(),
+            identified: set.names(),
+            unidentifiable: Vec::new(),
         })
     }
 }

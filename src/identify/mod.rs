@@ -127,17 +127,20 @@ pub fn normal_equations(problem: &dyn Problem, x: &[f64]) -> Normal {
         let mut jtr = vec![0.0; n];
         let mut ssr = 0.0;
         let mut rows = 0;
+        // The non-zero columns of a row: error-model maps are sparse (a spline has four non-zero
+        // basis functions per joint and row), so the products run over those only. The sums
+        // skipped are of exact zeros, so the result is the dense one.
+        let mut nz: Vec<usize> = Vec::with_capacity(n);
         problem.eval(x, range, true, &mut |_, r, jac| {
             for (k, &rk) in r.iter().enumerate() {
                 let row = &jac[k * n..(k + 1) * n];
-                for a in 0..n {
+                nz.clear();
+                nz.extend((0..n).filter(|&a| row[a] != 0.0));
+                for (i, &a) in nz.iter().enumerate() {
                     let ja = row[a];
-                    if ja == 0.0 {
-                        continue;
-                    }
                     jtr[a] += ja * rk;
                     let dst = &mut jtj[a * n..(a + 1) * n];
-                    for b in a..n {
+                    for &b in &nz[i..] {
                         dst[b] += ja * row[b];
                     }
                 }
