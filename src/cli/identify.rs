@@ -148,13 +148,15 @@ pub struct IdentifyArgs {
     /// knots SPACING apart in the robot's angle unit), each optionally @JOINTS (e.g. @1-5); e.g.
     /// geometric+compliance+spline:5@1-5 (docs/models.md). Or auto: climb the model ladder
     /// (geometric, +compliance, +searched harmonics, +splines at 10, 5, 3, 2 deg), judge every
-    /// rung by its --cv K-fold held-out error (K = 5 unless given) and fit the simplest within one
-    /// standard error of the best. Default: the robot file's [model] terms, else geometric.
+    /// rung by its --cv K-fold held-out error (K = 5 unless given), or by its leave-campaign-out
+    /// error where the logs hold campaigns, set aside rungs worse than geometric on any held-out
+    /// estimate, and fit the simplest within one standard error of the best. Default: the robot file's [model] terms, else geometric.
     #[arg(long, value_name = "TERMS")]
     pub model: Option<String>,
-    /// Ridge strength on the joint-angle map coefficients (harmonics, splines): each is pulled
-    /// towards zero as by this many extra measurements with the robot's reach as lever; 0 turns
-    /// the ridge off.
+    /// Ridge strength on the joint-angle map coefficients (harmonics, splines) and the compliance
+    /// coefficients: each is pulled towards zero as by this many extra measurements with the
+    /// robot's reach as lever (for a compliance, at the largest torque it sees); 0 turns the
+    /// ridge off.
     #[arg(long, value_name = "LAMBDA", default_value_t = crate::model::DEFAULT_RIDGE_MAPS)]
     pub ridge_maps: f64,
     /// A plane file (TOML: [[plane]] label, optional normal and offset, optional [[distance]]):

@@ -422,7 +422,8 @@ impl ErrorModel {
     }
 }
 
-/// Default ridge strength on the map coefficients (`identify --ridge-maps`): each coefficient is
+/// Default ridge strength on the map and compliance coefficients (`identify --ridge-maps`; for a
+/// compliance at the largest torque it sees, [`problem::torque_scales`]): each coefficient is
 /// pulled towards zero as strongly as by this many extra measurements with the robot's reach as
 /// lever (docs/models.md).
 pub const DEFAULT_RIDGE_MAPS: f64 = 0.1;
