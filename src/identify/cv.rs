@@ -207,8 +207,8 @@ impl ModelFitter<'_> {
         }
         let chain0 = start.chain();
         let x0 = vec![0.0; set.len()];
-        let solve = |p: &dyn super::Problem| {
-            super::robust::solve(
+        let solve = |p: &dyn crate::solve::Problem| {
+            crate::solve::robust::solve(
                 self.cfg.solver,
                 p,
                 &x0,
