@@ -136,8 +136,30 @@ pub fn normal_equations(problem: &dyn Problem, x: &[f64]) -> Normal {
         let mut jtr = vec![0.0; n];
         let mut ssr = 0.0;
         let mut rows = 0;
+        // The non-zero columns of a row of a sparse block.
+        let mut nz: Vec<usize> = Vec::with_capacity(n);
         problem.eval(x, range, true, &mut |_, r, jac| {
-            accumulate(&mut jtj, &mut jtr, n, r, jac);
+            // A sparse block (error-model maps: a spline has four non-zero basis functions per
+            // joint and row) runs over its non-zero columns only; a dense one takes the blocked
+            // rank updates. Either way every sum adds the same non-zero products in the same
+            // row order, so the result is the dense one to the bit.
+            if jac.iter().filter(|v| **v != 0.0).count() * 2 < jac.len() {
+                for (k, &rk) in r.iter().enumerate() {
+                    let row = &jac[k * n..(k + 1) * n];
+                    nz.clear();
+                    nz.extend((0..n).filter(|&a| row[a] != 0.0));
+                    for (i, &a) in nz.iter().enumerate() {
+                        let ja = row[a];
+                        jtr[a] += ja * rk;
+                        let dst = &mut jtj[a * n..(a + 1) * n];
+                        for &b in &nz[i..] {
+                            dst[b] += ja * row[b];
+                        }
+                    }
+                }
+            } else {
+                accumulate(&mut jtj, &mut jtr, n, r, jac);
+            }
             for &rk in r {
                 ssr += rk * rk;
             }
