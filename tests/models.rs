@@ -4,111 +4,13 @@
 
 mod common;
 
+use common::model_truth::*;
 use common::*;
-use kincal::identify::run::Measurements;
-use kincal::measure::Points;
-use kincal::model::{record, ErrorModel, ModelSpec};
+use kincal::model::record;
 use kincal::robot::Robot;
-use rand::{Rng, SeedableRng};
 use std::path::Path;
 
 const SPEC: &str = "geometric+compliance@2-3+harmonics:1,3@2+spline:25@1-5";
-
-/// `n` seeded configurations (deg) of a UR5 away from its singularities.
-fn configs(n: usize, seed: u64) -> Vec<Vec<f64>> {
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    (0..n)
-        .map(|_| {
-            vec![
-                rng.gen_range(-120.0..120.0),
-                rng.gen_range(-150.0..-30.0),
-                rng.gen_range(30.0..140.0),
-                rng.gen_range(-150.0..-30.0),
-                rng.gen_range(30.0..150.0),
-                rng.gen_range(-90.0..90.0),
-            ]
-        })
-        .collect()
-}
-
-fn joints_csv(q: &[Vec<f64>]) -> String {
-    let mut s = String::from("q1,q2,q3,q4,q5,q6\n");
-    for r in q {
-        // Shortest round-trip spelling: the log holds exactly the joints the truth was built on.
-        let v: Vec<String> = r.iter().map(|x| format!("{x}")).collect();
-        s.push_str(&v.join(","));
-        s.push('\n');
-    }
-    s
-}
-
-/// A UR5 with geometric errors and the terms of [`SPEC`] over the ranges of `q`, as a robot file
-/// that records its nominal values (so its compliance torques come from the nominal chain).
-fn truth(q: &[Vec<f64>]) -> Robot {
-    let nominal = library_robot("ur5-gts3800.toml");
-    let mut t = nominal.clone();
-    for (name, e) in [
-        ("a2", 0.3),
-        ("d4", -0.2),
-        ("theta3", 0.02),
-        ("alpha4", -0.01),
-    ] {
-        let v = t.get_param(name).unwrap();
-        t.set_param(name, v + e).unwrap();
-    }
-    let mut pts = Points::new(6);
-    for r in q {
-        pts.push(&nominal.joints_in(r), Default::default());
-    }
-    let spec = ModelSpec::parse(SPEC).unwrap();
-    let mut model = ErrorModel::for_data(&nominal, &spec, &Measurements::Points(pts)).unwrap();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-    for (c, term) in model.coef.iter_mut().zip(&model.terms) {
-        *c = if term.map {
-            rng.gen_range(-2e-4..2e-4)
-        } else {
-            rng.gen_range(-1e-5..1e-5)
-        };
-    }
-    let mut cal = toml::Table::new();
-    cal.insert("nominal".into(), Robot::nominal_record(&nominal, &t).into());
-    t.calibration = Some(cal);
-    t.model = Some(record::record_of(&nominal, &model));
-    t
-}
-
-/// The x, y, z columns of a CSV written by kincal.
-fn xyz(text: &str) -> Vec<[f64; 3]> {
-    let mut lines = text.lines();
-    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = |n: &str| head.iter().position(|h| *h == n).unwrap();
-    let (x, y, z) = (col("x"), col("y"), col("z"));
-    lines
-        .map(|l| {
-            let f: Vec<f64> = l
-                .split(',')
-                .map(|v| v.parse().unwrap_or(f64::NAN))
-                .collect();
-            [f[x], f[y], f[z]]
-        })
-        .collect()
-}
-
-fn max_distance(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
-    assert_eq!(a.len(), b.len());
-    a.iter()
-        .zip(b)
-        .map(|(p, q)| {
-            ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
-        })
-        .fold(0.0, f64::max)
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> String {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p.display().to_string()
-}
 
 /// The UR5 robot file with a `[model]` table of `terms` fitted over `ranges` (the same for every
 /// joint, deg) and the `coefficients` given, written to `dir/name`.
@@ -154,7 +56,7 @@ fn identify_ur5(dir: &Path, log: &str, args: &[&str]) -> (serde_json::Value, Str
 fn a_robot_with_maps_and_compliance_is_recovered_read_back_and_compensated() {
     let dir = tempfile::tempdir().unwrap();
     let q = configs(400, 1);
-    let truth_path = write(dir.path(), "truth.toml", &truth(&q).to_toml_string());
+    let truth_path = write(dir.path(), "truth.toml", &truth(&q, SPEC).to_toml_string());
     let joints = write(dir.path(), "joints.csv", &joints_csv(&q));
     // The truth file's own forward kinematics measures the robot (noise-free).
     let log_text = stdout_of(&["fk", "--robot", &truth_path, &joints]);

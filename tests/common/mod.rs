@@ -5,6 +5,8 @@
 //! Each test file uses only some of these, hence the `dead_code` allowance.
 #![allow(dead_code)]
 
+pub mod model_truth;
+
 use assert_cmd::assert::Assert;
 use assert_cmd::Command;
 use kincal::robot::Robot;
