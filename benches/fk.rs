@@ -8,6 +8,9 @@
 //! the point's joints and add them up (the memory traffic every path pays), and the chain's FK
 //! (the walk of its 42 elements).
 
+mod common;
+
+use common::thread_cpu_ns;
 use kincal::kinematics::{Chain, Compiled, Twist};
 use kincal::robot::Robot;
 use rand::SeedableRng;
@@ -21,45 +24,17 @@ const SAMPLES: usize = 21;
 const PREVIOUS_FK: f64 = 356.0;
 const PREVIOUS_FK_JACOBIAN: f64 = 504.0;
 
-/// This thread's CPU time (ns): on a machine shared with other work, wall time measures the
-/// load, not the code. Wall time where the clock is not available.
-#[cfg(target_os = "linux")]
-fn cpu_ns() -> f64 {
-    #[repr(C)]
-    struct Timespec {
-        sec: i64,
-        nsec: i64,
-    }
-    extern "C" {
-        fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
-    }
-    const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
-    let mut ts = Timespec { sec: 0, nsec: 0 };
-    // SAFETY: `ts` is a valid, writable timespec (two longs on 64-bit Linux).
-    let rc = unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    assert_eq!(rc, 0, "clock_gettime");
-    ts.sec as f64 * 1e9 + ts.nsec as f64
-}
-
-#[cfg(not(target_os = "linux"))]
-fn cpu_ns() -> f64 {
-    use std::sync::OnceLock;
-    use std::time::Instant;
-    static START: OnceLock<Instant> = OnceLock::new();
-    START.get_or_init(Instant::now).elapsed().as_nanos() as f64
-}
-
 /// Median CPU time per point (ns) of `f` over all points.
 fn per_point(q: &[Vec<f64>], mut f: impl FnMut(&[f64]) -> f64) -> f64 {
     let mut t: Vec<f64> = (0..SAMPLES)
         .map(|_| {
-            let start = cpu_ns();
+            let start = thread_cpu_ns();
             let mut acc = 0.0;
             for qi in q {
                 acc += f(black_box(qi));
             }
             black_box(acc);
-            (cpu_ns() - start) / q.len() as f64
+            (thread_cpu_ns() - start) / q.len() as f64
         })
         .collect();
     t.sort_by(f64::total_cmp);

@@ -10,6 +10,9 @@
 //! (issue #16: 10^6 points 4.45 CPU-s, 146 points 6.5 ms); this bench times the library alone
 //! (no CSV parsing, no output files), so it prints no ratio to them.
 
+mod common;
+
+use common::process_cpu_ns;
 use kincal::identify::run::{self, Config, Measurements};
 use kincal::kinematics::Compiled;
 use kincal::measure::logs::LogMeta;
@@ -22,40 +25,14 @@ use rand_distr::{Distribution, Normal};
 use std::hint::black_box;
 use std::time::Instant;
 
-/// CPU time of the whole process (ns, all threads); wall time where the clock is not available.
-#[cfg(target_os = "linux")]
-fn cpu_ns() -> f64 {
-    #[repr(C)]
-    struct Timespec {
-        sec: i64,
-        nsec: i64,
-    }
-    extern "C" {
-        fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
-    }
-    const CLOCK_PROCESS_CPUTIME_ID: i32 = 2;
-    let mut ts = Timespec { sec: 0, nsec: 0 };
-    // SAFETY: `ts` is a valid, writable timespec (two longs on 64-bit Linux).
-    let rc = unsafe { clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
-    assert_eq!(rc, 0, "clock_gettime");
-    ts.sec as f64 * 1e9 + ts.nsec as f64
-}
-
-#[cfg(not(target_os = "linux"))]
-fn cpu_ns() -> f64 {
-    use std::sync::OnceLock;
-    static START: OnceLock<Instant> = OnceLock::new();
-    START.get_or_init(Instant::now).elapsed().as_nanos() as f64
-}
-
 /// Median (CPU s, wall s) of `samples` runs of `f`.
 fn median(samples: usize, mut f: impl FnMut()) -> (f64, f64) {
     let mut cpu = Vec::new();
     let mut wall = Vec::new();
     for _ in 0..samples {
-        let (c, w) = (cpu_ns(), Instant::now());
+        let (c, w) = (process_cpu_ns(), Instant::now());
         f();
-        cpu.push((cpu_ns() - c) * 1e-9);
+        cpu.push((process_cpu_ns() - c) * 1e-9);
         wall.push(w.elapsed().as_secs_f64());
     }
     cpu.sort_by(f64::total_cmp);
