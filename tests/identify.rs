@@ -124,6 +124,23 @@ fn check_recovery(file: &str, measure_poses: bool) {
         &cfg,
     )
     .unwrap();
+    // Error-free data: LM stops within a few iterations at the rounding floor of the residuals
+    // (not after dozens of steps that fit rounding errors), and the report says so.
+    assert!(probe.converged(), "{file}: {}", probe.summary);
+    assert!(
+        probe.report.iterations <= 6,
+        "{file}: {} iterations on error-free data\n{}",
+        probe.report.iterations,
+        probe.summary
+    );
+    assert!(
+        matches!(
+            probe.report.convergence.stop,
+            kincal::identify::solver::Stop::Rounding | kincal::identify::solver::Stop::ZeroResidual
+        ),
+        "{file}: {:?}",
+        probe.report.convergence.stop
+    );
     let held: Vec<String> = probe
         .report
         .unidentifiable

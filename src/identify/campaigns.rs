@@ -168,6 +168,10 @@ impl Problem for Framed<'_> {
                 sink(i, &r2[..rows], &jac2[..if want_jac { rows * n } else { 0 }]);
             });
     }
+    fn magnitude(&self) -> f64 {
+        // A moved point `R p + t` rounds like `p` and a translation of about its size.
+        2.0 * self.inner.magnitude()
+    }
 }
 
 /// Bring the campaigns of `data` (labels in `meta.campaigns`) into one frame: the robot `set`

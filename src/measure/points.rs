@@ -110,6 +110,9 @@ impl Problem for PointProblem<'_> {
             sink,
         );
     }
+    fn magnitude(&self) -> f64 {
+        crate::solve::largest_coordinate(&self.data.p)
+    }
 }
 
 impl ToolMeasurements for Points {

@@ -116,6 +116,10 @@ impl Problem for PoseProblem<'_> {
             sink,
         );
     }
+    fn magnitude(&self) -> f64 {
+        // Orientation rows are rotation vectors (at most pi) times the weight.
+        crate::solve::largest_coordinate(&self.data.p).max(std::f64::consts::PI * self.weight)
+    }
 }
 
 impl ToolMeasurements for Poses {

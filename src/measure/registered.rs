@@ -89,6 +89,9 @@ impl Problem for RegisteredPoints<'_> {
             sink(i, &[r.x, r.y, r.z], &jac);
         });
     }
+    fn magnitude(&self) -> f64 {
+        self.inner.magnitude()
+    }
 }
 
 fn rotate_rows(r: &Matrix3<f64>, j: &[f64], n: usize, out: &mut [f64]) {

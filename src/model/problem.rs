@@ -150,6 +150,18 @@ impl Problem for ModelProblem<'_> {
     fn eval_list(&self, x: &[f64], blocks: &[usize], want_jac: bool, sink: &mut BlockSink) {
         self.eval_blocks(x, blocks.iter().copied().enumerate(), want_jac, sink);
     }
+    fn magnitude(&self) -> f64 {
+        let points = (0..self.data.len())
+            .map(|i| {
+                let p = self.data.position(i);
+                p.x.abs().max(p.y.abs()).max(p.z.abs())
+            })
+            .fold(0.0, f64::max);
+        match self.data {
+            Measurements::Points(_) => points,
+            Measurements::Poses(_) => points.max(std::f64::consts::PI * self.weight),
+        }
+    }
 }
 
 impl ModelProblem<'_> {

@@ -15,6 +15,12 @@
 //!   `mu_k lambda` and `mu_k / lambda` (otherwise `mu` could never grow past `0.001 lambda`), and a
 //!   step that does not reduce the cost is rejected rather than taken.
 //!
+//! Besides the usual relative tests on cost, step and gradient, LM stops when the Gauss-Newton
+//! step is predicted to lower the sum of squares by no more than the residuals' floating-point
+//! rounding can account for ([`rounding_floor`]; Stop::Rounding): on error-free data the
+//! answer is the start (every offset zero), where the step test relative to `|D x|` cannot hold
+//! and the cost only fluctuates with rounding.
+//!
 //! Every trial point is evaluated with its Jacobian, so an accepted step already has the normal
 //! equations for the next iteration: one pass over the data per iteration. Large problems are
 //! first solved on an evenly spaced sample of [`LmOptions::warm_start_blocks`] measurements and
@@ -74,6 +80,30 @@ impl Default for LmOptions {
 /// Largest damping before the solver gives up.
 const MU_MAX: f64 = 1e16;
 
+/// Rounding error of one residual, in units in the last place of the problem's
+/// [`Problem::magnitude`]: a generous bound for a chain of a few dozen frame products (each
+/// residual is a difference of two coordinates of that size, one at the end of the chain). On
+/// the UR5 the Gauss-Newton step at the floor predicts about `k (11 ulps)^2`, so the floor test
+/// has a margin of about 100 in the squared size.
+pub const ROUNDING_ULPS: f64 = 128.0;
+
+/// The rounding floor of the Gauss-Newton step's predicted decrease `g^T A^-1 g` on a problem
+/// of `k` parameters whose residuals are computed from values up to `magnitude`.
+///
+/// With every residual off by an independent rounding error of size `e`, the residual vector
+/// carries a component of expected squared length `k e^2` in the Jacobian's column space (the
+/// trace of the projection onto it is `k`), and the Gauss-Newton step fits exactly that: a step
+/// predicted to lower the sum of squares by no more than `k e^2` fits rounding, not the data.
+/// `e` is [`ROUNDING_ULPS`] units in the last place of `magnitude`.
+pub fn rounding_floor(k: usize, magnitude: f64) -> f64 {
+    let e = ROUNDING_ULPS * f64::EPSILON * magnitude;
+    if e.is_finite() {
+        k as f64 * e * e
+    } else {
+        0.0
+    }
+}
+
 /// The blocks `blocks` of another problem, as a problem of their own.
 struct Sampled<'a> {
     inner: &'a dyn Problem,
@@ -100,6 +130,9 @@ impl Problem for Sampled<'_> {
     fn eval_list(&self, x: &[f64], blocks: &[usize], want_jac: bool, sink: &mut BlockSink) {
         let inner: Vec<usize> = blocks.iter().map(|&i| self.blocks[i]).collect();
         self.inner.eval_list(x, &inner, want_jac, sink);
+    }
+    fn magnitude(&self) -> f64 {
+        self.inner.magnitude()
     }
 }
 
@@ -158,6 +191,7 @@ fn solve_direct(problem: &dyn Problem, x0: &[f64], opts: &LmOptions, mu0: f64) -
         ));
     }
     let ssr_start = cur.ssr;
+    let floor = rounding_floor(k, problem.magnitude());
     let d = column_scales(&cur);
     let mut mu = mu0;
     let mut nu = 2.0;
@@ -200,6 +234,10 @@ fn solve_direct(problem: &dyn Problem, x0: &[f64], opts: &LmOptions, mu0: f64) -
             let pred_gn = g.dot(&c.solve(&g));
             if pred_gn >= 0.0 && pred_gn <= 0.5 * opts.ftol * cur.ssr {
                 return Ok(finish(x, Stop::Cost, iterations, cur));
+            }
+            // At the rounding floor: the step would fit the residuals' rounding errors.
+            if pred_gn >= 0.0 && pred_gn <= floor {
+                return Ok(finish(x, Stop::Rounding, iterations, cur));
             }
         }
         for i in 0..k {
@@ -348,6 +386,66 @@ mod tests {
         assert!(s.converged());
         assert!((s.x[0] - 2.5).abs() < 1e-9 && (s.x[1] + 1.3).abs() < 1e-9);
         assert!(s.ssr_start.is_none());
+    }
+
+    /// The exponential fit in offsets from the true values, as `identify` parametrises a chain:
+    /// on noise-free data the answer is `x = 0`, so the step test (relative to `|D x|`) cannot
+    /// hold and the residuals at the answer are rounding errors.
+    struct ExpOffsets {
+        exp: Exp,
+        magnitude: f64,
+    }
+    impl Problem for ExpOffsets {
+        fn dim(&self) -> usize {
+            2
+        }
+        fn blocks(&self) -> usize {
+            self.exp.blocks()
+        }
+        fn max_rows(&self) -> usize {
+            1
+        }
+        fn eval(&self, x: &[f64], range: Range<usize>, want_jac: bool, sink: &mut BlockSink) {
+            self.exp
+                .eval(&[2.5 + x[0], -1.3 + x[1]], range, want_jac, sink);
+        }
+        fn magnitude(&self) -> f64 {
+            self.magnitude
+        }
+    }
+
+    #[test]
+    fn noise_free_data_stops_at_the_rounding_floor() {
+        let mut exp = exp_problem(20_000);
+        // The same values rounded differently: the residuals at the answer are a few ulps.
+        for (y, t) in exp.y.iter_mut().zip(&exp.t) {
+            *y = (2.5f64.ln() - 1.3 * t).exp();
+        }
+        assert!(exp
+            .y
+            .iter()
+            .zip(&exp.t)
+            .any(|(y, t)| *y != 2.5 * (-1.3 * t).exp()));
+        let magnitude = exp.y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let p = ExpOffsets { exp, magnitude };
+        let opts = LmOptions {
+            warm_start_blocks: 0,
+            ..Default::default()
+        };
+        let s = solve(&p, &[0.3, 0.2], &opts).unwrap();
+        assert_eq!(s.stop, Stop::Rounding, "{} iterations", s.iterations);
+        assert!(s.iterations <= 10, "{} iterations", s.iterations);
+        assert!(s.x[0].abs() < 1e-12 && s.x[1].abs() < 1e-12, "{:?}", s.x);
+        // The residuals left are rounding: the remaining step predicts a decrease at the floor.
+        assert!(s.normal.ssr < 20_000.0 * (ROUNDING_ULPS * f64::EPSILON * magnitude).powi(2));
+        // Without the size of the values the floor is unknown and LM runs on at the floor.
+        let unknown = ExpOffsets {
+            magnitude: 0.0,
+            ..p
+        };
+        let s0 = solve(&unknown, &[0.3, 0.2], &opts).unwrap();
+        assert_ne!(s0.stop, Stop::Rounding);
+        assert!(s0.iterations > s.iterations, "{} iterations", s0.iterations);
     }
 
     #[test]

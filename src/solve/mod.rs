@@ -47,6 +47,23 @@ pub trait Problem: Sync {
             self.eval(x, b..b + 1, want_jac, &mut |_, r, j| sink(i, r, j));
         }
     }
+    /// The largest magnitude of the values a residual is computed from, in the residuals' unit
+    /// (for measured points, the largest measured coordinate): a residual is computed with a
+    /// rounding error of a few units in the last place of this. [`lm::solve`] stops when its
+    /// Gauss-Newton step would change the residuals by no more than that rounding. 0 (the
+    /// default) when not known: no such stop.
+    fn magnitude(&self) -> f64 {
+        0.0
+    }
+}
+
+/// The largest absolute coordinate of `points` (0 for none; a non-finite coordinate gives a
+/// non-finite result): the [`Problem::magnitude`] of residuals that are differences of them.
+pub fn largest_coordinate(points: &[nalgebra::Vector3<f64>]) -> f64 {
+    points
+        .iter()
+        .map(|p| p.x.abs().max(p.y.abs()).max(p.z.abs()))
+        .fold(0.0, f64::max)
 }
 
 /// `J^T J`, `J^T r` and the sum of squared residuals at one point.

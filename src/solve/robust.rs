@@ -157,6 +157,11 @@ impl Problem for Weighted<'_> {
             sink(i, &r2, &j2);
         });
     }
+    fn magnitude(&self) -> f64 {
+        // A weighted residual is rounded like the unweighted one, times its factor.
+        let largest = self.scale.iter().copied().fold(1.0, f64::max);
+        self.inner.magnitude() * largest
+    }
 }
 
 /// The residual norm of each of the first `n` blocks of `problem` at `x` (the same on every

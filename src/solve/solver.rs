@@ -66,8 +66,8 @@ impl Solver for lm::LmOptions {
     }
     fn criteria(&self) -> String {
         format!(
-            "converged when an accepted step lowers the sum of squares by less than {:e} of it, or the column-scaled step is below {:e} of the scaled parameters, or every Jacobian column's cosine with the residuals is below {:e}; at most {} iterations",
-            self.ftol, self.xtol, self.gtol, self.max_iterations
+            "converged when an accepted step lowers the sum of squares by less than {:e} of it, or the column-scaled step is below {:e} of the scaled parameters, or every Jacobian column's cosine with the residuals is below {:e}, or (point and pose residuals) the Gauss-Newton step would change the residuals by no more than their rounding ({} units in the last place of the largest measured coordinate); at most {} iterations",
+            self.ftol, self.xtol, self.gtol, lm::ROUNDING_ULPS, self.max_iterations
         )
     }
     fn convergence(&self, stop: Stop) -> Convergence {
@@ -226,6 +226,9 @@ pub enum Stop {
     Cost,
     /// The residuals are zero to rounding.
     ZeroResidual,
+    /// The Gauss-Newton step would change the residuals by no more than their floating-point
+    /// rounding ([`lm::rounding_floor`]): no step can lower the sum of squares further.
+    Rounding,
     /// One linearised step was taken, as the method prescribes.
     OneStep,
     /// The iteration limit was reached before any criterion held.
@@ -250,6 +253,9 @@ impl Stop {
             Stop::Step => "the step became negligible relative to the parameters",
             Stop::Cost => "the sum of squares stopped decreasing",
             Stop::ZeroResidual => "the residuals are zero to rounding",
+            Stop::Rounding => {
+                "the remaining step is at the floating-point rounding floor of the residuals"
+            }
             Stop::OneStep => "one linearised least-squares step (by definition)",
             Stop::MaxIterations => "the iteration limit was reached before convergence",
             Stop::Stalled => {
