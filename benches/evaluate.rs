@@ -28,6 +28,7 @@ fn data(robot: &Robot, n: usize) -> Measured {
         q,
         p,
         r: None,
+        payload: Vec::new(),
         meta: LogMeta {
             source: "bench".into(),
             lines: (2..n as u64 + 2).collect(),

@@ -136,7 +136,7 @@ pub fn evaluation_figures(eval: &Evaluation) -> GateFigures {
 /// (`identify --fail-above`).
 pub fn held_out_figures(kin: &Kinematics, data: &Measurements, units: &Units) -> GateFigures {
     let lengths: Vec<f64> = (0..data.len())
-        .map(|i| (kin.fk(data.joints(i)).p - data.position(i)).norm())
+        .map(|i| (kin.fk_with(data.joints(i), data.payload(i)).p - data.position(i)).norm())
         .collect();
     figures(
         format!("calibrated model, {} held-out rows", data.len()),

@@ -417,7 +417,7 @@ fn unmodelled_points(
 fn refitted_mean_error(fit: &kincal::identify::cv::FittedChain, data: &Measurements) -> f64 {
     use kincal::identify::cv::FittedModel;
     let pred: Vec<nalgebra::Vector3<f64>> = (0..data.len())
-        .map(|i| fit.tool_frame(data.joints(i)).p)
+        .map(|i| fit.tool_frame(data.joints(i), data.payload(i)).p)
         .collect();
     let meas: Vec<nalgebra::Vector3<f64>> = (0..data.len()).map(|i| data.position(i)).collect();
     let t = kincal::kinematics::register::rigid(&pred, &meas).unwrap();

@@ -259,6 +259,7 @@ pub fn run(a: CompensateArgs) -> Result<()> {
         if stream::table_kind(&table, &cal)? == Kind::Program && nominal.is_none() {
             return Err(stream::program_needs_nominal(&source));
         }
+        payload_warning(&cal, table.get("payload").is_some(), &source);
         let mut comp = Compensator::new(&cal, nom_or_cal, method, first);
         let mut out = Output::create(target)?;
         let name = out.name();
@@ -287,6 +288,7 @@ pub fn run(a: CompensateArgs) -> Result<()> {
     if targets.kind() == Kind::Program && nominal.is_none() {
         return Err(stream::program_needs_nominal(&source));
     }
+    payload_warning(&cal, targets.has_payload(), &source);
     let mut comp = Compensator::new(&cal, nom_or_cal, method, first);
     let mut out = Output::create(target)?;
     let name = out.name();
@@ -311,6 +313,16 @@ pub fn run(a: CompensateArgs) -> Result<()> {
         source: e,
     })?;
     finish(&a, summary, out, comp.range_warnings(&cal, &source))
+}
+
+/// The warning for a target file whose payload column the calibrated model does not use.
+fn payload_warning(cal: &Robot, has_payload: bool, source: &str) {
+    let kin = crate::model::record::kinematics(cal);
+    if let Some(w) =
+        crate::measure::payload::unused_warning(has_payload, kin.model.as_ref(), source)
+    {
+        crate::io::diag::warn(&w);
+    }
 }
 
 /// Whether any log-format flag was given.

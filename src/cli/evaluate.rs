@@ -226,6 +226,15 @@ pub fn run(a: EvaluateArgs) -> Result<()> {
                     crate::io::diag::warn(&w);
                 }
             }
+            let last = calibrated.as_ref().unwrap_or(&nominal);
+            let kin = crate::model::record::kinematics(last);
+            if let Some(w) = crate::measure::payload::unused_warning(
+                !data.payload.is_empty(),
+                kin.model.as_ref(),
+                &table.source,
+            ) {
+                crate::io::diag::warn(&w);
+            }
             let mut models = vec![ModelSpec {
                 label: "nominal",
                 robot: &nominal,

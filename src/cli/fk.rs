@@ -43,6 +43,7 @@ pub fn run(a: FkArgs) -> Result<()> {
         &input,
         &TableSpec::default()
             .optional(&joint_names(robot.dof()))
+            .optional(&crate::measure::payload::PAYLOAD_COLUMNS)
             .raw()
             .with_format(&format, &robot),
     )?;
@@ -62,6 +63,14 @@ pub fn run(a: FkArgs) -> Result<()> {
 /// The log with the pose columns filled in (replaced where present, appended otherwise).
 fn fk_csv(robot: &Robot, table: &io::Table) -> Result<String> {
     let kin = crate::model::record::kinematics(robot);
+    let payload = crate::measure::payload::payload_column(table, robot)?;
+    if let Some(w) = crate::measure::payload::unused_warning(
+        !payload.is_empty(),
+        kin.model.as_ref(),
+        &table.source,
+    ) {
+        crate::io::diag::warn(&w);
+    }
     let u = robot.units;
     let mut configs = Vec::new();
     let mut header = table.headers.clone();
@@ -88,7 +97,9 @@ fn fk_csv(robot: &Robot, table: &io::Table) -> Result<String> {
             q[k] = c[i];
         }
         let qi = robot.joints_in(&q);
-        let pose = kin.fk(&qi).to_pose();
+        let pose = kin
+            .fk_with(&qi, payload.get(i).and_then(Option::as_ref))
+            .to_pose();
         if kin.model.is_some() {
             configs.push(qi);
         }

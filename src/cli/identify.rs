@@ -616,6 +616,13 @@ pub fn run(a: IdentifyArgs) -> Result<()> {
         Some(data.subset(&test))
     };
     let outcome = crate::identify::campaigns::identify(&robot, &set, &data, &meta, &cfg)?;
+    if let Some(w) = crate::measure::payload::unused_warning(
+        data.has_payload(),
+        outcome.model.as_ref(),
+        &meta.source,
+    ) {
+        crate::io::diag::warn(&w);
+    }
     let figures = held_out.map(|t| {
         crate::gate::held_out_figures(
             &crate::model::record::kinematics(&outcome.calibrated),

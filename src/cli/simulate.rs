@@ -405,13 +405,21 @@ pub fn run(a: SimulateArgs) -> Result<()> {
         first_id: 1,
         regions: labels_vec.as_deref(),
     };
+    if let Some(w) = crate::measure::payload::unused_warning(
+        !planned.payload.is_empty(),
+        kin.model.as_ref(),
+        &planned.source,
+    ) {
+        crate::io::diag::warn(&w);
+    }
+    let load = &planned.payload;
     let text = match a.measure {
         Measure::Points => {
-            let pts = simulate::points_of(&kin, &configs, &noise, &mut noise_rng);
+            let pts = simulate::points_with(&kin, &configs, load, &noise, &mut noise_rng);
             simulate::csv::points_csv(&robot, &pts, &labels)
         }
         Measure::Poses => {
-            let poses = simulate::poses_of(&kin, &configs, &noise, &mut noise_rng);
+            let poses = simulate::poses_with(&kin, &configs, load, &noise, &mut noise_rng);
             simulate::csv::poses_csv(&robot, &poses, &labels)
         }
         Measure::Stream | Measure::Planes => unreachable!("handled by run_stream, run_planes"),

@@ -174,6 +174,8 @@ pub struct Compensator {
     /// its error maps were fitted on: (count, first row 0-based, range).
     rows: usize,
     outside: std::collections::BTreeMap<usize, (usize, usize, [f64; 2])>,
+    /// The payload of the current target ([`Compensator::set_payload`]).
+    payload: Option<crate::model::compliance::Payload>,
 }
 
 /// Whether joints `q` are within `limits`, after moving revolute joints by whole turns into
@@ -266,14 +268,29 @@ impl Compensator {
             cal_chain: cal.chain(),
             rows: 0,
             outside: std::collections::BTreeMap::new(),
+            payload: None,
         }
+    }
+
+    /// The payload of the targets that follow (a target file's `payload` columns; `None`: the
+    /// calibrated robot file's `[model.payload]`): the deflection the inverse takes out is the
+    /// one under this load.
+    pub fn set_payload(&mut self, payload: Option<crate::model::compliance::Payload>) {
+        self.payload = payload;
+    }
+
+    /// Whether a target's payload changes what the calibrated model computes.
+    pub fn uses_payload(&self) -> bool {
+        self.model
+            .as_ref()
+            .is_some_and(crate::model::ErrorModel::uses_payload)
     }
 
     /// Where the calibrated robot's tool arrives at commanded joints `q`: its chain, with its
     /// error model (maps, compliance, link tilts) when it has one.
     fn cal_fk(&self, q: &[f64]) -> Frame {
         match &self.model {
-            Some(m) => m.fk(&self.cal_chain, q),
+            Some(m) => m.fk_with(&self.cal_chain, q, self.payload.as_ref()),
             None => self.cal.fk(q),
         }
     }
@@ -302,21 +319,23 @@ impl Compensator {
         let Some(m) = self.model.take() else {
             return (r, true);
         };
-        let mut converged = m.commanded(q);
+        let load = self.payload;
+        let load = load.as_ref();
+        let mut converged = m.commanded_with(q, load);
         if !m.tilts.is_empty() && reached(&r) {
             let mut qe = vec![0.0; q.len()];
             converged = false;
             for _ in 0..TILT_PASSES {
-                let tilted = m.tilted_chain(&self.cal_chain, q);
+                let tilted = m.tilted_chain_with(&self.cal_chain, q, load);
                 let Some(folded) = Folded::new(&tilted) else {
                     break;
                 };
                 // Effective joints of the tilted chain, from those the commands stand for.
-                qe.copy_from_slice(&m.effective(q));
+                qe.copy_from_slice(&m.effective_with(q, load));
                 let rs = self.solver.solve(&folded, target, &mut qe, &self.settings);
                 let before = q.to_vec();
                 q.copy_from_slice(&qe);
-                let ok = m.commanded(q) && reached(&rs);
+                let ok = m.commanded_with(q, load) && reached(&rs);
                 let step = q
                     .iter()
                     .zip(&before)

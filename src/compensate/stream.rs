@@ -13,6 +13,7 @@ use super::{Compensator, Goal, Method, Outcome, Status};
 use crate::error::{Error, Location, Result};
 use crate::io::csvlog::{csv_error, joint_names};
 use crate::kinematics::{rpy_from_matrix, Frame};
+use crate::measure::payload::{check_header, RowCheck, PAYLOAD_COLUMNS};
 use crate::robot::Robot;
 use crate::units::{AngleUnit, Units};
 use std::io::{Read, Write};
@@ -42,6 +43,9 @@ pub struct TargetReader<R: Read> {
     units: Units,
     joint_scale: Vec<f64>,
     joint_cols: Vec<String>,
+    /// The `payload` column and, if present, `payload_x..z` (header indices).
+    payload: Option<(usize, Option<[usize; 3]>)>,
+    payload_check: RowCheck,
 }
 
 /// What happened to a stream, for the summary on standard error.
@@ -390,8 +394,12 @@ pub fn run_table(
         POSE.iter().map(|c| table.col(c)).collect()
     };
     let mut q = vec![0.0; n];
+    let payload = crate::measure::payload::payload_column(table, robot)?;
     for i in 0..table.len() {
         let lno = table.lines[i];
+        if !payload.is_empty() {
+            comp.set_payload(payload[i]);
+        }
         for (k, c) in qcols.iter().enumerate() {
             q[k] = c[i] * w.joint_scale[k];
         }
@@ -433,6 +441,7 @@ pub fn table_kind(table: &crate::io::Table, robot: &Robot) -> Result<Kind> {
 pub fn table_spec(robot: &Robot) -> crate::io::TableSpec {
     let mut cols: Vec<String> = POSE.iter().map(|c| c.to_string()).collect();
     cols.extend(joint_names(robot.dof() + 1));
+    cols.extend(PAYLOAD_COLUMNS.map(String::from));
     crate::io::TableSpec::default()
         .optional(&cols)
         .text(&["id"])
@@ -471,7 +480,12 @@ impl<R: Read> TargetReader<R> {
         let joint_cols = joint_names(n);
         crate::io::csvlog::check_unique_headers(
             &headers,
-            |h| h == "id" || POSE.contains(&h) || joint_cols.iter().any(|j| j == h),
+            |h| {
+                h == "id"
+                    || POSE.contains(&h)
+                    || PAYLOAD_COLUMNS.contains(&h)
+                    || joint_cols.iter().any(|j| j == h)
+            },
             source,
             1,
         )?;
@@ -498,6 +512,13 @@ impl<R: Read> TargetReader<R> {
         } else {
             Vec::new()
         };
+        let payload = check_header(|c| find(c).is_some(), Location::line(source, 1))?.then(|| {
+            let at = |c: &str| find(c).expect("checked");
+            (
+                at("payload"),
+                find("payload_x").map(|_| [at("payload_x"), at("payload_y"), at("payload_z")]),
+            )
+        });
         let units = robot.units;
         let joint_scale = robot
             .joint_quantities()
@@ -514,7 +535,37 @@ impl<R: Read> TargetReader<R> {
             units,
             joint_scale,
             joint_cols: joint_names(n),
+            payload,
+            payload_check: RowCheck::new(robot),
         })
+    }
+
+    /// Whether the target file has a `payload` column.
+    pub fn has_payload(&self) -> bool {
+        self.payload.is_some()
+    }
+
+    /// The payload of a row, when the file has the column.
+    fn row_payload(
+        &self,
+        rec: &csv::ByteRecord,
+        line: u64,
+    ) -> Result<Option<crate::model::compliance::Payload>> {
+        let Some((m, centre)) = self.payload else {
+            return Ok(None);
+        };
+        let mass = self.number(rec, m, "payload", line)?;
+        let centre = match centre {
+            Some(c) => Some([
+                self.number(rec, c[0], "payload_x", line)?,
+                self.number(rec, c[1], "payload_y", line)?,
+                self.number(rec, c[2], "payload_z", line)?,
+            ]),
+            None => None,
+        };
+        self.payload_check
+            .row(mass, centre, |col| Location::at(&self.source, line, col))
+            .map(Some)
     }
 
     /// What the file holds.
@@ -559,6 +610,9 @@ impl<R: Read> TargetReader<R> {
                     expected: width,
                     found: rec.len(),
                 });
+            }
+            if self.payload.is_some() {
+                comp.set_payload(self.row_payload(&rec, lno)?);
             }
             let goal = self.parse_row(&rec, lno, &mut pose, &mut q)?;
             let o = comp.compensate(goal);

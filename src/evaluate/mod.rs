@@ -54,6 +54,7 @@ impl Kind {
 pub fn read_log(input: &Input, robot: &Robot, format: &LogFormat) -> Result<(Table, Kind)> {
     let mut numeric = joint_names(robot.dof());
     numeric.extend(["x", "y", "z", "rx", "ry", "rz"].map(String::from));
+    numeric.extend(crate::measure::payload::PAYLOAD_COLUMNS.map(String::from));
     let spec = TableSpec::default()
         .optional(&numeric)
         .text(&["id", "set", "region", "plane", "cycle"])
@@ -352,6 +353,8 @@ pub struct Measured {
     pub p: Vec<Vector3<f64>>,
     /// Measured orientations (pose logs).
     pub r: Option<Vec<Matrix3<f64>>>,
+    /// Each row's payload (the log's `payload` columns; empty without them).
+    pub payload: Vec<Option<crate::model::compliance::Payload>>,
     /// Row metadata.
     pub meta: LogMeta,
 }
@@ -367,6 +370,7 @@ impl Measured {
                     q: (0..pts.len()).map(|i| pts.joints(i).to_vec()).collect(),
                     p: pts.p,
                     r: None,
+                    payload: pts.payload,
                     meta,
                 })
             }
@@ -376,6 +380,7 @@ impl Measured {
                     q: (0..ps.len()).map(|i| ps.joints(i).to_vec()).collect(),
                     p: ps.p,
                     r: Some(ps.r),
+                    payload: ps.payload,
                     meta,
                 })
             }
@@ -394,7 +399,9 @@ impl Measured {
 /// calibration" of Table 8, done by "minimising the total inaccuracy ... in the least square sense".
 pub fn point_errors(model: &ModelSpec, data: &Measured, fit: &FitRows) -> Result<PointErrors> {
     let kin = crate::model::record::kinematics(model.robot);
-    let frames: Vec<Frame> = data.q.iter().map(|q| kin.fk(q)).collect();
+    let frames: Vec<Frame> = (data.q.iter().enumerate())
+        .map(|(i, q)| kin.fk_with(q, data.payload.get(i).and_then(Option::as_ref)))
+        .collect();
     let registration = match model.base {
         BaseMode::AsGiven => None,
         BaseMode::Register => {
@@ -590,6 +597,7 @@ mod tests {
             q: qs,
             p,
             r: Some(r),
+            payload: Vec::new(),
             meta: meta(6, None, None),
         };
         let fit = FitRows::of(&data.meta);
@@ -621,6 +629,7 @@ mod tests {
             q: vec![vec![0.0, 0.0]; 3],
             p: vec![Vector3::zeros(); 3],
             r: None,
+            payload: Vec::new(),
             meta: meta(3, None, None),
         };
         let err = point_errors(&reg, &line, &FitRows::of(&line.meta)).unwrap_err();

@@ -399,6 +399,7 @@ mod tests {
                 dof: 6,
                 q: poses.q.clone(),
                 p: poses.p.clone(),
+                payload: Vec::new(),
             }),
             Measurements::Poses(poses.clone()),
         ] {

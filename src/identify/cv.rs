@@ -45,8 +45,9 @@ use std::sync::Mutex;
 pub trait FittedModel: Send + Sync {
     /// Number of identified parameters.
     fn parameters(&self) -> usize;
-    /// The predicted tool frame at joints `q`.
-    fn tool_frame(&self, q: &[f64]) -> Frame;
+    /// The predicted tool frame at joints `q` with the row's payload (`None`: the robot
+    /// file's).
+    fn tool_frame(&self, q: &[f64], payload: Option<&crate::model::compliance::Payload>) -> Frame;
 }
 
 /// A model to fit: the terms and how they are fitted.
@@ -99,9 +100,9 @@ impl FittedModel for FittedChain {
     fn parameters(&self) -> usize {
         self.parameters
     }
-    fn tool_frame(&self, q: &[f64]) -> Frame {
+    fn tool_frame(&self, q: &[f64], payload: Option<&crate::model::compliance::Payload>) -> Frame {
         match &self.model {
-            Some(m) => m.fk(&self.chain, q),
+            Some(m) => m.fk_with(&self.chain, q, payload),
             None => self.chain.fk(q),
         }
     }
@@ -386,7 +387,7 @@ fn held_out_errors(
     hi: &[f64],
 ) -> (Vec<f64>, Vec<bool>) {
     let mut pred: Vec<Vector3<f64>> = (0..test.len())
-        .map(|i| model.tool_frame(test.joints(i)).p)
+        .map(|i| model.tool_frame(test.joints(i), test.payload(i)).p)
         .collect();
     let meas: Vec<Vector3<f64>> = (0..test.len()).map(|i| test.position(i)).collect();
     if refit_frame {
@@ -677,6 +678,10 @@ pub fn concat(parts: &[Measurements]) -> Option<Measurements> {
                 out.q.extend_from_slice(&p.q);
                 out.p.extend_from_slice(&p.p);
             }
+            out.payload = crate::measure::points::concat_payload(parts.iter().map(|m| match m {
+                Measurements::Points(p) => (p.len(), p.payload.as_slice()),
+                Measurements::Poses(p) => (p.len(), p.payload.as_slice()),
+            }));
             Some(Measurements::Points(out))
         }
         Measurements::Poses(p0) => {
@@ -689,6 +694,10 @@ pub fn concat(parts: &[Measurements]) -> Option<Measurements> {
                 out.p.extend_from_slice(&p.p);
                 out.r.extend_from_slice(&p.r);
             }
+            out.payload = crate::measure::points::concat_payload(parts.iter().map(|m| match m {
+                Measurements::Points(p) => (p.len(), p.payload.as_slice()),
+                Measurements::Poses(p) => (p.len(), p.payload.as_slice()),
+            }));
             Some(Measurements::Poses(out))
         }
     }

@@ -48,7 +48,7 @@ fn residuals_and_joint_jacobians(
     let mut jj = Vec::with_capacity(data.len());
     for i in 0..data.len() {
         let qe = match &fitted.model {
-            Some(m) => m.effective(data.joints(i)),
+            Some(m) => m.effective_with(data.joints(i), data.payload(i)),
             None => data.joints(i).to_vec(),
         };
         let f = fitted.chain.joint_jacobian(&qe, &mut tw);

@@ -92,6 +92,21 @@ impl Measurements {
             Measurements::Poses(p) => p.p[i],
         }
     }
+    /// The payload of measurement `i` (a log's `payload` columns), or `None` for the robot
+    /// file's.
+    pub fn payload(&self, i: usize) -> Option<&crate::model::compliance::Payload> {
+        match self {
+            Measurements::Points(p) => p.payload(i),
+            Measurements::Poses(p) => p.payload(i),
+        }
+    }
+    /// Whether any measurement carries its own payload.
+    pub fn has_payload(&self) -> bool {
+        match self {
+            Measurements::Points(p) => !p.payload.is_empty(),
+            Measurements::Poses(p) => !p.payload.is_empty(),
+        }
+    }
     /// Residual rows per measurement.
     pub fn rows_per_measurement(&self) -> usize {
         match self {
@@ -258,7 +273,7 @@ fn error_sums_of(kin: &Kinematics, data: &Measurements) -> (f64, f64) {
         for i in r {
             let f = match &mut compiled {
                 Some(c) => c.fk(data.joints(i)),
-                None => kin.fk(data.joints(i)),
+                None => kin.fk_with(data.joints(i), data.payload(i)),
             };
             sp += (f.p - data.position(i)).norm_squared();
             if let Measurements::Poses(p) = data {

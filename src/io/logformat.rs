@@ -10,7 +10,19 @@ use std::collections::HashMap;
 use std::path::Path;
 
 /// The column names of SPEC.md "Logs" that a column map may define, besides `q1`, `q2`, ...
-pub const NUMERIC_COLUMNS: [&str; 7] = ["x", "y", "z", "rx", "ry", "rz", "t"];
+pub const NUMERIC_COLUMNS: [&str; 11] = [
+    "x",
+    "y",
+    "z",
+    "rx",
+    "ry",
+    "rz",
+    "t",
+    "payload",
+    "payload_x",
+    "payload_y",
+    "payload_z",
+];
 /// The text columns a column map may define (only as a plain column, never an expression).
 pub const TEXT_COLUMNS: [&str; 5] = ["id", "set", "region", "plane", "campaign"];
 
@@ -568,7 +580,7 @@ impl LogFormat {
         let mut log = file;
         if let Some(l) = self.length_unit {
             log.length = l;
-            for c in ["x", "y", "z"] {
+            for c in ["x", "y", "z", "payload_x", "payload_y", "payload_z"] {
                 out.insert(c.to_string(), factor(log, Quantity::Length));
             }
         }

@@ -154,7 +154,9 @@ fn spec(robot: &Robot, pose: bool) -> TableSpec {
     if pose {
         req.extend(["rx", "ry", "rz"].map(String::from));
     }
-    TableSpec::required(&req).text(&["id", "set", "region", "campaign"])
+    TableSpec::required(&req)
+        .optional(&super::payload::PAYLOAD_COLUMNS)
+        .text(&["id", "set", "region", "campaign"])
 }
 
 /// Check that the log's joint columns match the robot.
@@ -213,7 +215,7 @@ pub fn read_log_table_with(
 ) -> Result<(Table, LogKind)> {
     // Read with the optional orientation columns, then decide.
     let mut s = spec(robot, false).with_format(format, robot);
-    s.optional = ["rx", "ry", "rz"].map(String::from).to_vec();
+    s.optional.extend(["rx", "ry", "rz"].map(String::from));
     let table = read_table(input, &s).map_err(|e| match e {
         Error::Input { location, message } if message.starts_with("missing column 'q") => {
             Error::input(
@@ -268,6 +270,7 @@ pub fn points_from_table(table: &Table, robot: &Robot) -> Result<(Points, LogMet
             Vector3::new(u.len_in(x[i]), u.len_in(y[i]), u.len_in(z[i])),
         );
     }
+    pts.payload = super::payload::payload_column(table, robot)?;
     Ok((pts, meta(table)?))
 }
 
@@ -285,6 +288,7 @@ pub fn poses_from_table(table: &Table, robot: &Robot) -> Result<(Poses, LogMeta)
             q: pts.q,
             p: pts.p,
             r,
+            payload: pts.payload,
         },
         meta,
     ))

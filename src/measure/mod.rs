@@ -6,6 +6,7 @@
 //! [`crate::solve`]; it imports nothing from above.
 
 pub mod logs;
+pub mod payload;
 pub mod planes;
 pub mod plausibility;
 pub mod points;

@@ -2,6 +2,7 @@
 
 use super::tool::{eval_tool, ToolMeasurements};
 use crate::kinematics::{Chain, Frame, Twist};
+use crate::model::compliance::Payload;
 use crate::solve::Problem;
 use nalgebra::Vector3;
 use std::ops::Range;
@@ -15,6 +16,9 @@ pub struct Points {
     pub q: Vec<f64>,
     /// Measured points.
     pub p: Vec<Vector3<f64>>,
+    /// Each row's payload (a log's `payload` columns), or empty when the log has none; `None`
+    /// in a row means the robot file's `[model.payload]`.
+    pub payload: Vec<Option<Payload>>,
 }
 
 impl Points {
@@ -24,6 +28,7 @@ impl Points {
             dof,
             q: Vec::new(),
             p: Vec::new(),
+            payload: Vec::new(),
         }
     }
     /// Number of measurements.
@@ -44,12 +49,17 @@ impl Points {
         self.q.extend_from_slice(q);
         self.p.push(p);
     }
+    /// The payload of measurement `i`: its own, or `None` for the robot file's.
+    pub fn payload(&self, i: usize) -> Option<&Payload> {
+        self.payload.get(i).and_then(Option::as_ref)
+    }
     /// The measurements at the given indices.
     pub fn subset(&self, idx: &[usize]) -> Points {
         let mut out = Points::new(self.dof);
         for &i in idx {
             out.push(self.joints(i), self.p[i]);
         }
+        out.payload = subset_payload(&self.payload, idx);
         out
     }
 }
@@ -132,4 +142,32 @@ impl ToolMeasurements for Points {
             jac[2 * n + k] = t.lin.z;
         }
     }
+}
+
+/// The payloads of rows `idx` of `payload` (empty stays empty: no payload column).
+pub fn subset_payload(payload: &[Option<Payload>], idx: &[usize]) -> Vec<Option<Payload>> {
+    if payload.is_empty() {
+        Vec::new()
+    } else {
+        idx.iter().map(|&i| payload[i]).collect()
+    }
+}
+
+/// The payloads of several sets of rows one after the other, each `(rows, payloads)`: empty when
+/// none has a payload column, else rows without one get `None` (the robot file's payload).
+pub fn concat_payload<'a>(
+    parts: impl Iterator<Item = (usize, &'a [Option<Payload>])> + Clone,
+) -> Vec<Option<Payload>> {
+    if parts.clone().all(|(_, p)| p.is_empty()) {
+        return Vec::new();
+    }
+    let mut out = Vec::new();
+    for (n, p) in parts {
+        if p.is_empty() {
+            out.extend(std::iter::repeat(None).take(n));
+        } else {
+            out.extend_from_slice(p);
+        }
+    }
+    out
 }

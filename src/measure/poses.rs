@@ -5,6 +5,7 @@
 
 use super::tool::{eval_tool, ToolMeasurements};
 use crate::kinematics::{rotation_vector, Chain, Frame, Twist};
+use crate::model::compliance::Payload;
 use crate::solve::Problem;
 use nalgebra::{Matrix3, Vector3};
 use std::ops::Range;
@@ -20,6 +21,9 @@ pub struct Poses {
     pub p: Vec<Vector3<f64>>,
     /// Measured orientations.
     pub r: Vec<Matrix3<f64>>,
+    /// Each row's payload (a log's `payload` columns), or empty when the log has none; `None`
+    /// in a row means the robot file's `[model.payload]`.
+    pub payload: Vec<Option<Payload>>,
 }
 
 impl Poses {
@@ -48,12 +52,17 @@ impl Poses {
         self.p.push(p);
         self.r.push(r);
     }
+    /// The payload of measurement `i`: its own, or `None` for the robot file's.
+    pub fn payload(&self, i: usize) -> Option<&Payload> {
+        self.payload.get(i).and_then(Option::as_ref)
+    }
     /// The measurements at the given indices.
     pub fn subset(&self, idx: &[usize]) -> Poses {
         let mut out = Poses::new(self.dof);
         for &i in idx {
             out.push(self.joints(i), self.p[i], self.r[i]);
         }
+        out.payload = super::points::subset_payload(&self.payload, idx);
         out
     }
 }

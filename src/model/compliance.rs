@@ -37,6 +37,31 @@ pub struct Mass {
     pub mass: f64,
 }
 
+/// A payload: a mass (kg) at a centre (mm) in the tool frame, from `[model.payload]` or a log
+/// row's `payload`, `payload_x`, `payload_y`, `payload_z` columns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Payload {
+    /// Its mass (kg).
+    pub mass: f64,
+    /// Its centre in the tool frame (mm).
+    pub centre: Vector3<f64>,
+}
+
+impl Payload {
+    /// The payload as a mass at the tool.
+    pub fn as_mass(&self) -> Mass {
+        Mass {
+            anchor: Anchor::Tool,
+            offset: self.centre,
+            mass: self.mass,
+        }
+    }
+}
+
+/// The largest mass (kg) a payload or link may have: 100 t, more than any robot carries or
+/// weighs; a larger value is a unit or column mistake.
+pub const MAX_MASS: f64 = 1e5;
+
 /// The nominal chain torques are computed on: the robot without its base, and where each joint's
 /// row ends.
 #[derive(Debug, Clone, PartialEq)]

@@ -31,7 +31,7 @@ use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Frame, Op, Twist};
 use crate::robot::{JointType, Param, ParamGroup, Robot};
 use crate::units::Quantity;
-use compliance::{Anchor, GravityChain, Mass};
+use compliance::{Anchor, GravityChain, Mass, Payload};
 use nalgebra::Vector3;
 use spline::Knots;
 
@@ -114,6 +114,13 @@ pub struct ErrorModel {
     pub ranges: Vec<[f64; 2]>,
     /// The link tilts the model has: `(joint, axis of the joint's frame)`, in chain order.
     pub tilts: Vec<(usize, usize)>,
+    /// Whether the compliance and tilt torques include a payload (the robot file gives link
+    /// masses or a `[model.payload]`, so each joint has one coefficient on the torque of every
+    /// mass it carries): a log row's payload then replaces [`ErrorModel::payload`] for that row.
+    /// With lumped unit masses a payload has no coefficient of its own and is not used.
+    pub carries_payload: bool,
+    /// The payload of `[model.payload]` (internal units), used for rows without their own.
+    pub payload: Option<Payload>,
 }
 
 /// How far (rad or mm) outside its fitted range a joint value still counts as inside: a range's
@@ -185,9 +192,10 @@ fn joints_of(spec_joints: &Option<Vec<usize>>, robot: &Robot, maps: bool) -> Res
 }
 
 /// The masses each compliance or tilt coefficient of joint `j` multiplies, and the suffix of its
-/// name: with known masses (`mass`, `com`, `[model.payload]`) ONE list of every mass the joint
-/// carries (links `j..` and the payload) and no suffix; otherwise one lumped unit mass per link
-/// origin from `j` on (`.m3`) and one at the tool point (`.tool`).
+/// name: with known masses (`mass`, `com`, `[model.payload]`) ONE list of the link masses the
+/// joint carries (links `j..`; the payload is added per row by [`ErrorModel::basis_with`]) and
+/// no suffix; otherwise one lumped unit mass per link origin from `j` on (`.m3`) and one at the
+/// tool point (`.tool`).
 fn mass_lists(robot: &Robot, j: usize) -> (Vec<Vec<Mass>>, Vec<String>) {
     let n = robot.dof();
     if let Some(rec) = robot.model.as_ref().filter(|m| m.has_masses()) {
@@ -198,7 +206,7 @@ fn mass_lists(robot: &Robot, j: usize) -> (Vec<Vec<Mass>>, Vec<String>) {
                 robot.units.len_in(c[2]),
             )
         };
-        let mut list: Vec<Mass> = (j..n)
+        let list: Vec<Mass> = (j..n)
             .filter_map(|k| {
                 rec.masses.get(k).copied().flatten().map(|(m, c)| Mass {
                     anchor: Anchor::Link(k),
@@ -207,13 +215,6 @@ fn mass_lists(robot: &Robot, j: usize) -> (Vec<Vec<Mass>>, Vec<String>) {
                 })
             })
             .collect();
-        if let Some((m, c)) = rec.payload {
-            list.push(Mass {
-                anchor: Anchor::Tool,
-                offset: len(c),
-                mass: m,
-            });
-        }
         return (vec![list], vec![String::new()]);
     }
     let mut masses = Vec::new();
@@ -246,6 +247,16 @@ impl ErrorModel {
             .and_then(|m| m.gravity)
             .map_or_else(default_gravity, Vector3::from);
         let gravity = gravity_chain(robot, g);
+        let known = robot.model.as_ref().filter(|m| m.has_masses());
+        let carries_payload = known.is_some();
+        let payload = known.and_then(|m| m.payload).map(|(m, c)| Payload {
+            mass: m,
+            centre: Vector3::new(
+                robot.units.len_in(c[0]),
+                robot.units.len_in(c[1]),
+                robot.units.len_in(c[2]),
+            ),
+        });
         let mut families = Vec::new();
         let mut terms: Vec<Term> = Vec::new();
         let quantity = |j: usize| match robot.joints[j].kind {
@@ -358,6 +369,8 @@ impl ErrorModel {
             gravity,
             ranges: ranges.to_vec(),
             tilts,
+            carries_payload,
+            payload,
         })
     }
 
@@ -378,11 +391,32 @@ impl ErrorModel {
             .any(|f| matches!(f.basis, Basis::Compliance { .. } | Basis::Tilt { .. }))
     }
 
+    /// Whether a log row's payload changes this model's basis (it has compliance or tilt terms
+    /// whose torques include the payload).
+    pub fn uses_payload(&self) -> bool {
+        self.carries_payload && self.needs_pose()
+    }
+
     /// The non-zero basis values at commanded joints `q`: `(coefficient index, phi)`, appended
-    /// to `out` (cleared first). Maps outside their fitted range contribute nothing.
+    /// to `out` (cleared first). Maps outside their fitted range contribute nothing. The
+    /// torques include the robot file's payload, if any ([`ErrorModel::basis_with`]).
     pub fn basis(&self, q: &[f64], out: &mut Vec<(usize, f64)>) {
+        self.basis_with(q, None, out);
+    }
+
+    /// [`ErrorModel::basis`] for a row carrying its own payload `payload` (`None`: the robot
+    /// file's `[model.payload]`, or none). With known masses the compliance and tilt torques are
+    /// those of the links a joint carries plus the payload's at the tool (Judd and Knasinski
+    /// 1990, eq. 9, with the payload among the masses); with lumped unit masses the payload is
+    /// not used.
+    pub fn basis_with(&self, q: &[f64], payload: Option<&Payload>, out: &mut Vec<(usize, f64)>) {
         out.clear();
         let pose = self.needs_pose().then(|| self.gravity.pose(q));
+        let load = if self.carries_payload {
+            payload.or(self.payload.as_ref()).map(|p| [p.as_mass()])
+        } else {
+            None
+        };
         for f in &self.families {
             let x = q[f.joint];
             if let Some(r) = f.range {
@@ -408,13 +442,20 @@ impl ErrorModel {
                 Basis::Compliance { masses } => {
                     let pose = pose.as_ref().expect("pose computed for compliance");
                     for (i, m) in masses.iter().enumerate() {
-                        out.push((f.first + i, self.gravity.torque(pose, f.joint, m)));
+                        let mut tau = self.gravity.torque(pose, f.joint, m);
+                        if let Some(p) = &load {
+                            tau += self.gravity.torque(pose, f.joint, p);
+                        }
+                        out.push((f.first + i, tau));
                     }
                 }
                 Basis::Tilt { axis, masses } => {
                     let pose = pose.as_ref().expect("pose computed for tilts");
                     for (i, m) in masses.iter().enumerate() {
-                        let tau = self.gravity.moment(pose, f.joint, m, *axis);
+                        let mut tau = self.gravity.moment(pose, f.joint, m, *axis);
+                        if let Some(p) = &load {
+                            tau += self.gravity.moment(pose, f.joint, p, *axis);
+                        }
                         out.push((f.first + i, tau));
                     }
                 }
@@ -462,8 +503,13 @@ impl ErrorModel {
     /// The tool frame of `chain` with this model at commanded joints `q`: the chain at
     /// `q + dq(q)` with the link tilts turned in.
     pub fn fk(&self, chain: &Chain, q: &[f64]) -> Frame {
+        self.fk_with(chain, q, None)
+    }
+
+    /// [`ErrorModel::fk`] for a row with its own payload (`None`: the robot file's).
+    pub fn fk_with(&self, chain: &Chain, q: &[f64], payload: Option<&Payload>) -> Frame {
         let mut b = Vec::new();
-        self.basis(q, &mut b);
+        self.basis_with(q, payload, &mut b);
         let mut qe = q.to_vec();
         self.add_correction(&mut qe, &b, &self.coef);
         if self.tilts.is_empty() {
@@ -477,11 +523,16 @@ impl ErrorModel {
     /// `Rx`/`Ry`/`Rz` before each tilted joint's element), for inverse kinematics; the chain
     /// itself when the model has no tilts.
     pub fn tilted_chain(&self, chain: &Chain, q: &[f64]) -> Chain {
+        self.tilted_chain_with(chain, q, None)
+    }
+
+    /// [`ErrorModel::tilted_chain`] for a row with its own payload (`None`: the robot file's).
+    pub fn tilted_chain_with(&self, chain: &Chain, q: &[f64], payload: Option<&Payload>) -> Chain {
         if self.tilts.is_empty() {
             return chain.clone();
         }
         let mut b = Vec::new();
-        self.basis(q, &mut b);
+        self.basis_with(q, payload, &mut b);
         let tilts = self.tilt_angles(chain, &b, &self.coef);
         let mut elements = Vec::with_capacity(chain.elements.len() + tilts.len());
         for (k, e) in chain.elements.iter().enumerate() {
@@ -501,8 +552,13 @@ impl ErrorModel {
 
     /// The effective joints `q + dq(q)` of commanded joints `q`.
     pub fn effective(&self, q: &[f64]) -> Vec<f64> {
+        self.effective_with(q, None)
+    }
+
+    /// [`ErrorModel::effective`] for a row with its own payload (`None`: the robot file's).
+    pub fn effective_with(&self, q: &[f64], payload: Option<&Payload>) -> Vec<f64> {
         let mut b = Vec::new();
-        self.basis(q, &mut b);
+        self.basis_with(q, payload, &mut b);
         let mut qe = q.to_vec();
         self.add_correction(&mut qe, &b, &self.coef);
         qe
@@ -513,10 +569,15 @@ impl ErrorModel {
     /// while `|d dq / dq| < 1`, which joint errors of arcseconds to milliradians satisfy by far).
     /// Returns whether it converged to 1e-13.
     pub fn commanded(&self, q: &mut [f64]) -> bool {
+        self.commanded_with(q, None)
+    }
+
+    /// [`ErrorModel::commanded`] for a row with its own payload (`None`: the robot file's).
+    pub fn commanded_with(&self, q: &mut [f64], payload: Option<&Payload>) -> bool {
         let target = q.to_vec();
         let mut b = Vec::new();
         for _ in 0..100 {
-            self.basis(q, &mut b);
+            self.basis_with(q, payload, &mut b);
             let mut next = target.clone();
             for &(i, phi) in &b {
                 if self.terms[i].tilt.is_none() {
@@ -630,9 +691,14 @@ impl Kinematics {
 
     /// The tool frame at commanded joints `q`: `chain.fk(q + dq(q))`.
     pub fn fk(&self, q: &[f64]) -> Frame {
+        self.fk_with(q, None)
+    }
+
+    /// [`Kinematics::fk`] for a row with its own payload (`None`: the robot file's).
+    pub fn fk_with(&self, q: &[f64], payload: Option<&Payload>) -> Frame {
         match &self.model {
             None => self.chain.fk(q),
-            Some(m) => m.fk(&self.chain, q),
+            Some(m) => m.fk_with(&self.chain, q, payload),
         }
     }
 
@@ -643,9 +709,15 @@ impl Kinematics {
             Some(m) => m.effective(q),
         }
     }
+
+    /// Whether a log row's payload changes what this model computes.
+    pub fn uses_payload(&self) -> bool {
+        self.model.as_ref().is_some_and(ErrorModel::uses_payload)
+    }
 }
 
-/// The tool frame at commanded joints `q` of `chain` with `model` (coefficients `coef`), and the
+/// The tool frame at commanded joints `q` (with the row's payload, `None` for the robot file's)
+/// of `chain` with `model` (coefficients `coef`), and the
 /// derivatives of the tool pose: first with respect to the chain elements `elements` (their
 /// values), then with respect to the coefficients `free` (indices into the model's terms), written
 /// to `out` in that order. `basis` and `joint_tw` are scratch buffers.
@@ -661,6 +733,7 @@ pub fn apply(
     model: &ErrorModel,
     coef: &[f64],
     q: &[f64],
+    payload: Option<&Payload>,
     elements: &[usize],
     free: &[Option<usize>],
     which: &mut Vec<usize>,
@@ -668,7 +741,7 @@ pub fn apply(
     tw: &mut Vec<Twist>,
     out: &mut [Twist],
 ) -> Frame {
-    model.basis(q, basis);
+    model.basis_with(q, payload, basis);
     let mut qe = q.to_vec();
     model.add_correction(&mut qe, basis, coef);
     let tilts = if model.tilts.is_empty() {

@@ -111,7 +111,7 @@ pub fn torque_scales(model: &ErrorModel, terms: &[usize], data: &Measurements) -
     }
     let mut basis = Vec::new();
     for i in 0..data.len() {
-        model.basis(data.joints(i), &mut basis);
+        model.basis_with(data.joints(i), data.payload(i), &mut basis);
         for &(t, phi) in &basis {
             if let Some(s) = col[t].and_then(|k| scale[k].as_mut()) {
                 *s = s.max(phi.abs());
@@ -190,6 +190,7 @@ impl ModelProblem<'_> {
                 self.model,
                 &coef,
                 q,
+                self.data.payload(i),
                 &self.elements,
                 &free,
                 &mut which,

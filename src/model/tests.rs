@@ -456,3 +456,119 @@ xyz = [20.0, 10.0, 80.0]
     }
     check_jacobian(&Measurements::Poses(poses), &robot, &model);
 }
+
+/// The UR5 with link masses (kg) and centres (mm, link frames): compliance then has one
+/// coefficient per joint, on the torque of the links and the payload it carries.
+fn ur5_with_masses(payload: Option<(f64, [f64; 3])>) -> Robot {
+    let mut robot = ur5();
+    let masses = [3.7, 8.4, 2.3, 1.2, 1.2, 0.25]
+        .iter()
+        .zip([
+            [0.0, -25.0, 0.0],
+            [212.0, 0.0, 113.0],
+            [150.0, 0.0, 26.0],
+            [0.0, 10.0, 0.0],
+            [0.0, -10.0, 0.0],
+            [0.0, 0.0, -20.0],
+        ])
+        .map(|(&m, c)| Some((m, c)))
+        .collect();
+    robot.model = Some(record::ModelRecord {
+        spec: ModelSpec::geometric(),
+        gravity: None,
+        ranges: None,
+        coefficients: Default::default(),
+        masses,
+        payload,
+    });
+    robot
+}
+
+fn payload(mass: f64, centre: [f64; 3]) -> Option<compliance::Payload> {
+    Some(compliance::Payload {
+        mass,
+        centre: Vector3::from(centre),
+    })
+}
+
+#[test]
+fn a_row_payload_replaces_the_robot_files_and_adds_its_torque() {
+    let robot = ur5_with_masses(Some((2.0, [0.0, 0.0, 40.0])));
+    let q = configs(20, 3);
+    let ranges = joint_ranges(6, q.len(), |i| q[i].clone());
+    let spec = ModelSpec::parse("compliance+tilt").unwrap();
+    let model = ErrorModel::build(&robot, &spec, &ranges).unwrap();
+    assert!(model.uses_payload());
+    // The robot file's payload is a row's default.
+    let file = payload(2.0, [0.0, 0.0, 40.0]);
+    let none = payload(0.0, [0.0, 0.0, 0.0]);
+    let (mut a, mut b, mut c) = (Vec::new(), Vec::new(), Vec::new());
+    for qi in &q {
+        model.basis(qi, &mut a);
+        model.basis_with(qi, file.as_ref(), &mut b);
+        assert_eq!(a, b);
+        // Linear in the masses: basis(links + 5 kg) - basis(links) = 5/2 (basis(links + 2 kg)
+        // - basis(links)), at the same centre.
+        model.basis_with(qi, none.as_ref(), &mut c);
+        let mut d = Vec::new();
+        model.basis_with(qi, payload(5.0, [0.0, 0.0, 40.0]).as_ref(), &mut d);
+        for k in 0..a.len() {
+            let (with2, with5, links) = (a[k].1, d[k].1, c[k].1);
+            assert!(
+                ((with5 - links) - 2.5 * (with2 - links)).abs() < 1e-9 * (1.0 + with5.abs()),
+                "{}: {links} {with2} {with5}",
+                model.terms[a[k].0].name
+            );
+        }
+    }
+    // The payload moves the tool of a model with compliance.
+    let mut m = model.clone();
+    for (c, t) in m.coef.iter_mut().zip(&m.terms) {
+        *c = if t.tilt.is_some() { 2e-6 } else { 1e-5 };
+    }
+    let chain = robot.chain();
+    let light = m.fk_with(&chain, &q[0], none.as_ref());
+    let heavy = m.fk_with(&chain, &q[0], payload(10.0, [0.0, 0.0, 40.0]).as_ref());
+    assert!((light.p - heavy.p).norm() > 0.05);
+    // Lumped unit masses have no payload coefficient: the payload is not used.
+    let lumped = ErrorModel::build(&ur5(), &spec, &ranges).unwrap();
+    assert!(!lumped.uses_payload());
+    lumped.basis(&q[0], &mut a);
+    lumped.basis_with(&q[0], payload(10.0, [0.0, 0.0, 40.0]).as_ref(), &mut b);
+    assert_eq!(a, b);
+}
+
+#[test]
+fn payload_jacobians_match_central_differences() {
+    let robot = ur5_with_masses(None);
+    let q = configs(30, 4);
+    let ranges = joint_ranges(6, q.len(), |i| q[i].clone());
+    let spec = ModelSpec::parse("geometric+compliance+tilt+spline:20@2-3").unwrap();
+    let mut model = ErrorModel::build(&robot, &spec, &ranges).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+    for (c, t) in model.coef.iter_mut().zip(&model.terms) {
+        *c = if t.map {
+            rng.gen_range(-1e-3..1e-3)
+        } else {
+            rng.gen_range(-2e-5..2e-5)
+        };
+    }
+    let kin = Kinematics {
+        chain: robot.chain(),
+        model: Some(model.clone()),
+    };
+    let mut pts = Points::new(6);
+    let mut poses = Poses::new(6);
+    let loads: Vec<_> = (0..q.len())
+        .map(|i| payload([0.0, 2.0, 5.0][i % 3], [10.0, -5.0, 60.0]))
+        .collect();
+    for (qi, p) in q.iter().zip(&loads) {
+        let f = kin.fk_with(qi, p.as_ref());
+        pts.push(qi, f.p);
+        poses.push(qi, f.p, f.r);
+    }
+    pts.payload = loads.clone();
+    poses.payload = loads;
+    check_jacobian(&Measurements::Points(pts), &robot, &model);
+    check_jacobian(&Measurements::Poses(poses), &robot, &model);
+}

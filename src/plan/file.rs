@@ -43,12 +43,17 @@ pub struct Configurations {
     pub ids: Option<Vec<String>>,
     /// The `set` column, as written.
     pub sets: Option<Vec<String>>,
+    /// Each configuration's payload (the `payload` columns, internal units; empty without them).
+    pub payload: Vec<Option<crate::model::compliance::Payload>>,
+    /// The length unit the payload centres are written back in (the robot file's).
+    pub units: crate::units::Units,
 }
 
 /// Read joint configurations; every joint within the robot's limits.
 pub fn read_configurations(input: &Input, robot: &Robot) -> Result<Configurations> {
     let spec = TableSpec::default()
         .optional(&joint_names(robot.dof()))
+        .optional(&crate::measure::payload::PAYLOAD_COLUMNS)
         .text(&["id", "set"]);
     let table = read_table(input, &spec)?;
     crate::measure::logs::check_joints(&table, robot)?;
@@ -86,12 +91,15 @@ pub fn read_configurations(input: &Input, robot: &Robot) -> Result<Configuration
         lines: table.lines.clone(),
         ids: table.text_col("id").map(|v| v.to_vec()),
         sets: table.text_col("set").map(|v| v.to_vec()),
+        payload: crate::measure::payload::payload_column(&table, robot)?,
+        units: robot.units,
     })
 }
 
 /// A simulated log (`id,...` rows as [`crate::simulate::csv`] writes them) with the `id` column
 /// of `plan` and its `set` column appended, `validation` written as `test`: the rows identify
-/// holds out.
+/// holds out, and the payload columns of `plan` (`payload,payload_x,payload_y,payload_z`, file
+/// units) where it has them.
 pub fn label_log(log: &str, plan: &Configurations) -> String {
     let mut out = String::with_capacity(log.len() + 8 * plan.configs.len());
     for (k, line) in log.lines().enumerate() {
@@ -99,6 +107,9 @@ pub fn label_log(log: &str, plan: &Configurations) -> String {
             out.push_str(line);
             if plan.sets.is_some() {
                 out.push_str(",set");
+            }
+            if !plan.payload.is_empty() {
+                out.push_str(",payload,payload_x,payload_y,payload_z");
             }
             out.push('\n');
             continue;
@@ -118,6 +129,18 @@ pub fn label_log(log: &str, plan: &Configurations) -> String {
                 out.push_str("test");
             } else {
                 out.push_str(&crate::simulate::csv::text_field(s));
+            }
+        }
+        if let Some(Some(p)) = plan.payload.get(i) {
+            let u = plan.units;
+            for v in [
+                p.mass,
+                u.len_out(p.centre.x),
+                u.len_out(p.centre.y),
+                u.len_out(p.centre.z),
+            ] {
+                out.push(',');
+                out.push_str(&crate::io::fmt_num(v));
             }
         }
         out.push('\n');

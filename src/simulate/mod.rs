@@ -176,18 +176,30 @@ pub fn points_of<R: Rng>(
     noise: &Noise,
     rng: &mut R,
 ) -> Points {
+    points_with(truth, configs, &[], noise, rng)
+}
+
+/// [`points_of`] with a payload per configuration (`payload` empty: the robot file's for every
+/// row): the true robot deflects under each row's payload, and the log keeps it.
+pub fn points_with<R: Rng>(
+    truth: &crate::model::Kinematics,
+    configs: &[Vec<f64>],
+    payload: &[Option<crate::model::compliance::Payload>],
+    noise: &Noise,
+    rng: &mut R,
+) -> Points {
     let dof = truth.chain.joints;
-    let exact = par_map(configs.len(), |i| truth.fk(&configs[i]).p);
-    let mut out = Points {
-        dof,
-        q: Vec::with_capacity(configs.len() * dof),
-        p: Vec::with_capacity(configs.len()),
-    };
+    let load = |i: usize| payload.get(i).and_then(Option::as_ref);
+    let exact = par_map(configs.len(), |i| truth.fk_with(&configs[i], load(i)).p);
+    let mut out = Points::new(dof);
+    out.q.reserve(configs.len() * dof);
+    out.p.reserve(configs.len());
     for (q, p) in configs.iter().zip(exact) {
         let p = p + gauss3(rng, noise.position);
         let read = read_joints(q, noise, rng);
         out.push(&read, p);
     }
+    out.payload = payload.to_vec();
     out
 }
 
@@ -215,14 +227,26 @@ pub fn poses_of<R: Rng>(
     noise: &Noise,
     rng: &mut R,
 ) -> Poses {
+    poses_with(truth, configs, &[], noise, rng)
+}
+
+/// [`poses_of`] with a payload per configuration (as [`points_with`]).
+pub fn poses_with<R: Rng>(
+    truth: &crate::model::Kinematics,
+    configs: &[Vec<f64>],
+    payload: &[Option<crate::model::compliance::Payload>],
+    noise: &Noise,
+    rng: &mut R,
+) -> Poses {
     let mut out = Poses::new(truth.chain.joints);
-    for q in configs {
-        let f = truth.fk(q);
+    for (i, q) in configs.iter().enumerate() {
+        let f = truth.fk_with(q, payload.get(i).and_then(Option::as_ref));
         let p = f.p + gauss3(rng, noise.position);
         let r = random_rotation(rng, noise.orientation) * f.r;
         let read = read_joints(q, noise, rng);
         out.push(&read, p, r);
     }
+    out.payload = payload.to_vec();
     out
 }
 

@@ -1,0 +1,158 @@
+//! A payload per log row (issue 18, docs/models.md "Gravity compliance"): the `payload` column
+//! (mass, kg) and optionally `payload_x`, `payload_y`, `payload_z` (its centre in the tool frame,
+//! the robot file's length unit). A row's payload replaces `[model.payload]` for that row; a log
+//! without the column uses the robot file's payload (or none).
+
+use crate::error::{Error, Location, Result};
+use crate::io::Table;
+use crate::model::compliance::{Payload, MAX_MASS};
+use crate::robot::Robot;
+use nalgebra::Vector3;
+
+/// The payload columns a log may have: the mass, then the centre.
+pub const PAYLOAD_COLUMNS: [&str; 4] = ["payload", "payload_x", "payload_y", "payload_z"];
+
+/// Each row's payload from the payload columns of `table` (read with [`PAYLOAD_COLUMNS`] among
+/// its optional columns), in internal units; empty when the log has no `payload` column. The
+/// centre defaults to the `[model.payload]` centre of `robot`, else the tool point. Errors
+/// (naming the line and column): a centre column without the mass column, only some of the
+/// three centre columns, a mass that is negative or above [`MAX_MASS`] kg, a centre farther than
+/// `MAX_REACHES` robot reaches from the tool.
+pub fn payload_column(table: &Table, robot: &Robot) -> Result<Vec<Option<Payload>>> {
+    let header = Location::line(&table.source, 1);
+    if !check_header(|c| table.get(c).is_some(), header)? {
+        return Ok(Vec::new());
+    }
+    let mass = table.col("payload");
+    let centre = table.get("payload_x").is_some();
+    let check = RowCheck::new(robot);
+    let mut out = Vec::with_capacity(table.len());
+    for (i, &m) in mass.iter().enumerate() {
+        let c = centre.then(|| {
+            [
+                table.col("payload_x")[i],
+                table.col("payload_y")[i],
+                table.col("payload_z")[i],
+            ]
+        });
+        out.push(Some(check.row(m, c, |col| table.at(i, col))?));
+    }
+    Ok(out)
+}
+
+/// Check a header's payload columns (`has` says whether a column is present): `Ok(true)` when
+/// it has the `payload` column (with all three centre columns or none), `Ok(false)` when it has
+/// none of them; errors at `header` for a centre column without the mass column or only some of
+/// the centre columns.
+pub fn check_header(has: impl Fn(&str) -> bool, header: Location) -> Result<bool> {
+    let centre_cols: Vec<&str> = PAYLOAD_COLUMNS[1..]
+        .iter()
+        .copied()
+        .filter(|c| has(c))
+        .collect();
+    if !has("payload") {
+        if let Some(c) = centre_cols.first() {
+            return Err(Error::input(
+                header,
+                format!(
+                    "column '{c}' gives a payload centre but the log has no 'payload' column (its mass in kg): add the 'payload' column, or drop the centre columns"
+                ),
+            ));
+        }
+        return Ok(false);
+    }
+    if !centre_cols.is_empty() && centre_cols.len() != 3 {
+        let missing: Vec<&str> = PAYLOAD_COLUMNS[1..]
+            .iter()
+            .copied()
+            .filter(|c| !centre_cols.contains(c))
+            .collect();
+        return Err(Error::input(
+            header,
+            format!(
+                "the payload centre needs payload_x, payload_y and payload_z together; the header lacks {}",
+                missing.join(", ")
+            ),
+        ));
+    }
+    Ok(true)
+}
+
+/// The checks of one row's payload for a robot.
+pub struct RowCheck {
+    units: crate::units::Units,
+    default_centre: [f64; 3],
+    bound: f64,
+}
+
+impl RowCheck {
+    /// The checks for `robot`: the centre defaults to its `[model.payload]` centre, else the tool
+    /// point, and may lie at most `MAX_REACHES` robot reaches from the tool.
+    pub fn new(robot: &Robot) -> RowCheck {
+        RowCheck {
+            units: robot.units,
+            default_centre: robot
+                .model
+                .as_ref()
+                .and_then(|m| m.payload)
+                .map_or([0.0; 3], |(_, c)| c),
+            bound: crate::measure::plausibility::MAX_REACHES * robot.reach().max(1.0),
+        }
+    }
+
+    /// The payload of mass `mass` (kg) and centre `centre` (file length unit, tool frame; `None`
+    /// for the default) in internal units; `at` locates a column of the row for messages.
+    pub fn row(
+        &self,
+        mass: f64,
+        centre: Option<[f64; 3]>,
+        at: impl Fn(&str) -> Location,
+    ) -> Result<Payload> {
+        if !(0.0..=MAX_MASS).contains(&mass) {
+            return Err(Error::input(
+                at("payload"),
+                format!(
+                    "a payload mass must be in kg, from 0 to {MAX_MASS}; found {}: correct the row (0 for no payload)",
+                    crate::io::fmt_num(mass)
+                ),
+            ));
+        }
+        let c = centre.unwrap_or(self.default_centre);
+        let u = self.units;
+        let centre = Vector3::new(u.len_in(c[0]), u.len_in(c[1]), u.len_in(c[2]));
+        if centre.norm().is_nan() || centre.norm() > self.bound {
+            return Err(Error::input(
+                at("payload_x"),
+                format!(
+                    "the payload centre is {} {} from the tool, more than {} robot reaches: correct the row (the centre is in the tool frame, in the robot file's length unit)",
+                    crate::io::fmt_num(u.len_out(centre.norm())),
+                    u.length.name(),
+                    crate::measure::plausibility::MAX_REACHES
+                ),
+            ));
+        }
+        Ok(Payload { mass, centre })
+    }
+}
+
+/// The warning for a log with a payload column whose model does not use it (no compliance or
+/// tilt terms, or compliance with lumped unit masses), naming what to change; `None` when the
+/// model uses it or the log has none.
+pub fn unused_warning(
+    has_payload: bool,
+    model: Option<&crate::model::ErrorModel>,
+    source: &str,
+) -> Option<String> {
+    if !has_payload || model.is_some_and(|m| m.uses_payload()) {
+        return None;
+    }
+    let why = match model {
+        Some(m) if !m.carries_payload && m.terms.iter().any(|t| !t.map) => {
+            "its compliance uses lumped unit masses (give the links' 'mass' and 'com', or a [model.payload], in the robot file)"
+        }
+        _ => "the model has no compliance or tilt term (add compliance to --model or [model] terms)",
+    };
+    Some(format!(
+        "{source}: the 'payload' column has no effect: {why}"
+    ))
+}
