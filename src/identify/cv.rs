@@ -33,6 +33,7 @@ use crate::measure::logs::LogMeta;
 use crate::model::{ErrorModel, ModelSpec};
 use crate::params::ParamSet;
 use crate::robot::{ParamGroup, Robot};
+use crate::solve::identifiability;
 use nalgebra::Vector3;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -55,6 +56,11 @@ pub trait Fitter: Sync {
     fn name(&self) -> String;
     /// Fit the model on `train`, whose rows are described by `meta` (for messages).
     fn fit(&self, train: &Measurements, meta: &LogMeta) -> Result<Box<dyn FittedModel>>;
+    /// A rough size of the fit (its free parameters, when known), so that a pool of folds of
+    /// several models starts the larger ones first; it changes no result.
+    fn size(&self) -> usize {
+        0
+    }
 }
 
 /// kincal's model: the chain's parameters `set`, and the error-model terms of `terms` when given,
@@ -107,12 +113,19 @@ impl FittedModel for FittedChain {
     }
 }
 
+/// What the identifiability analysis of a whole training split finds ([`ModelFitter::analyse`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Analysed {
+    /// The names of the parameters identified, in set order.
+    pub identified: Vec<String>,
+    /// The names of the parameters the data could not identify.
+    pub unidentifiable: Vec<String>,
+}
+
 impl ModelFitter<'_> {
-    /// Fit on `train` (rows described by `meta`).
-    pub fn fit_chain(&self, train: &Measurements, meta: &LogMeta) -> Result<FittedChain> {
-        let rows: Vec<usize> = (0..train.len()).collect();
-        let (start, _) = run::place_base(self.robot, train, meta, &rows, self.cfg.base)?;
-        let geometric = ParamSet {
+    /// The chain's parameters of [`ModelFitter::set`] (its term coefficients left out).
+    fn geometric_set(&self) -> ParamSet {
+        ParamSet {
             params: self
                 .set
                 .params
@@ -120,14 +133,79 @@ impl ModelFitter<'_> {
                 .filter(|p| !matches!(p.group, ParamGroup::Term(_)))
                 .cloned()
                 .collect(),
+        }
+    }
+
+    /// `set` restricted to [`ModelFitter::keep`] and without [`ModelFitter::exclude`].
+    fn kept(&self, mut set: ParamSet) -> ParamSet {
+        if let Some(k) = &self.keep {
+            set.params.retain(|p| k.contains(&p.name));
+        }
+        set.params.retain(|p| !self.exclude.contains(&p.name));
+        set
+    }
+
+    /// Which parameters the whole of `train` identifies: the identifiability analysis of
+    /// [`ModelFitter::fit_chain`] (and `run::fit`) on the same placed robot and parameter set,
+    /// without the solve and the outlier search that follow it. A ladder rung needs only this on
+    /// the whole training split; its folds then fit what it identifies. Where `run::fit` would
+    /// stop with an error before or in the analysis (too few equations, nothing identifiable, a
+    /// solver that cannot fit terms), or for the derivative-free solvers, this is the full fit,
+    /// so the messages are the same.
+    pub fn analyse(&self, train: &Measurements, meta: &LogMeta) -> Result<Analysed> {
+        let full = |f: &Self| -> Result<Analysed> {
+            let r = f.fit_chain(train, meta)?;
+            Ok(Analysed {
+                identified: r.identified,
+                unidentifiable: r.unidentifiable,
+            })
         };
-        let keep = |mut set: ParamSet| {
-            if let Some(k) = &self.keep {
-                set.params.retain(|p| k.contains(&p.name));
+        if self.cfg.solver.is_metaheuristic() {
+            return full(self);
+        }
+        let rows: Vec<usize> = (0..train.len()).collect();
+        let (start, _) = run::place_base(self.robot, train, meta, &rows, self.cfg.base)?;
+        let mut set = self.geometric_set();
+        let em = match self.terms.as_ref().filter(|t| !t.is_geometric()) {
+            Some(spec) => {
+                let em = ErrorModel::for_data(self.robot, spec, train)?;
+                set.params.extend(em.params());
+                Some(em)
             }
-            set.params.retain(|p| !self.exclude.contains(&p.name));
-            set
+            None => None,
         };
+        let set = self.kept(set);
+        if set.is_empty() || train.len() * train.rows_per_measurement() < set.len() {
+            return full(self);
+        }
+        let chain0 = start.chain();
+        let zero = vec![0.0; set.len()];
+        // The problem `run::fit` analyses: no prior rows.
+        let rank = match &em {
+            Some(m) => {
+                let p = crate::model::ModelProblem::new(&chain0, m, &set, train, self.weight, 0.0);
+                identifiability::rank_problem(&p, &zero, &set.params, self.cfg.tolerance)
+            }
+            None => {
+                let p = train.problem(&chain0, set.elements(), self.weight);
+                identifiability::rank_problem(p.as_ref(), &zero, &set.params, self.cfg.tolerance)
+            }
+        };
+        if rank.identifiable.is_empty() {
+            return full(self);
+        }
+        Ok(Analysed {
+            identified: set.subset(&rank.identifiable).names(),
+            unidentifiable: rank.unidentifiable.iter().map(|u| u.name.clone()).collect(),
+        })
+    }
+
+    /// Fit on `train` (rows described by `meta`).
+    pub fn fit_chain(&self, train: &Measurements, meta: &LogMeta) -> Result<FittedChain> {
+        let rows: Vec<usize> = (0..train.len()).collect();
+        let (start, _) = run::place_base(self.robot, train, meta, &rows, self.cfg.base)?;
+        let geometric = self.geometric_set();
+        let keep = |set: ParamSet| self.kept(set);
         // A fold of a ladder rung frees only what the whole training split identified: it needs
         // neither the identifiability analysis nor the outlier search of a full fit.
         let lean = self.keep.is_some() && !self.cfg.solver.is_metaheuristic();
@@ -252,6 +330,9 @@ impl Fitter for ModelFitter<'_> {
     }
     fn fit(&self, train: &Measurements, meta: &LogMeta) -> Result<Box<dyn FittedModel>> {
         Ok(Box::new(self.fit_chain(train, meta)?))
+    }
+    fn size(&self) -> usize {
+        self.keep.as_ref().map_or(self.set.len(), Vec::len)
     }
 }
 
@@ -449,56 +530,83 @@ fn estimate_on(
     folds: &Folds,
     robot: &Robot,
 ) -> Result<Estimate> {
-    let (fold, labels, scheme, refit_frame) =
-        (&folds.fold, &folds.labels, folds.scheme, folds.refit_frame);
-    let k = labels.len();
-    let sets = members(fold, k);
+    let plan = [Planned { spec, folds }];
+    let none = |_: usize, _: usize, _: &str| {};
+    let mut all = estimate_all(workers, &plan, data, meta, robot, &none)?;
+    Ok(all.remove(0))
+}
+
+/// One cross-validation to run: a model and its folds.
+pub struct Planned<'a> {
+    /// The model.
+    pub spec: &'a dyn Fitter,
+    /// Its folds.
+    pub folds: &'a Folds,
+}
+
+/// The rows of each fold of `folds`, or the error that a fold is empty.
+fn fold_members(folds: &Folds, data: &Measurements) -> Result<Vec<Vec<usize>>> {
+    let sets = members(&folds.fold, folds.labels.len());
     if let Some(f) = sets.iter().position(|s| s.is_empty()) {
         return Err(Error::Usage(format!(
             "cross-validation fold {} holds no measurement; give --cv at most the number of training measurements ({})",
-            labels[f],
+            folds.labels[f],
             data.len()
         )));
     }
+    Ok(sets)
+}
+
+/// Fit fold `f` of `folds` (its members `sets`) and take its held-out errors.
+fn run_fold(
+    spec: &dyn Fitter,
+    data: &Measurements,
+    meta: &LogMeta,
+    folds: &Folds,
+    sets: &[Vec<usize>],
+    f: usize,
+) -> Result<FoldResult> {
+    let (fold, labels, refit_frame) = (&folds.fold, &folds.labels, folds.refit_frame);
     let dof = data.joints(0).len();
-    let run_fold = |f: usize| -> Result<FoldResult> {
-        let test_idx = &sets[f];
-        let train_idx: Vec<usize> = (0..data.len()).filter(|&i| fold[i] != f).collect();
-        if train_idx.is_empty() {
-            return Err(Error::Usage(format!(
-                "cross-validation needs measurements outside fold {} to fit on",
-                labels[f]
-            )));
+    let test_idx = &sets[f];
+    let train_idx: Vec<usize> = (0..data.len()).filter(|&i| fold[i] != f).collect();
+    if train_idx.is_empty() {
+        return Err(Error::Usage(format!(
+            "cross-validation needs measurements outside fold {} to fit on",
+            labels[f]
+        )));
+    }
+    let (train, test) = (data.subset(&train_idx), data.subset(test_idx));
+    let tmeta = meta.subset(&train_idx);
+    let model = spec.fit(&train, &tmeta)?;
+    let (mut lo, mut hi) = (vec![f64::INFINITY; dof], vec![f64::NEG_INFINITY; dof]);
+    for i in 0..train.len() {
+        for (j, &q) in train.joints(i).iter().enumerate() {
+            lo[j] = lo[j].min(q);
+            hi[j] = hi[j].max(q);
         }
-        let (train, test) = (data.subset(&train_idx), data.subset(test_idx));
-        let tmeta = meta.subset(&train_idx);
-        let model = spec.fit(&train, &tmeta)?;
-        let (mut lo, mut hi) = (vec![f64::INFINITY; dof], vec![f64::NEG_INFINITY; dof]);
-        for i in 0..train.len() {
-            for (j, &q) in train.joints(i).iter().enumerate() {
-                lo[j] = lo[j].min(q);
-                hi[j] = hi[j].max(q);
-            }
-        }
-        let (err, outside) = held_out_errors(model.as_ref(), &test, refit_frame, &lo, &hi);
-        let held = Errors::of(&err);
-        Ok((
-            Fold {
-                label: labels[f].clone(),
-                trained_on: train.len(),
-                parameters: model.parameters(),
-                held_out: held,
-                outside_ranges: outside.iter().filter(|&&o| o).count(),
-            },
-            err,
-            outside,
-        ))
-    };
-    let results = parallel_on(workers, k, run_fold)?;
+    }
+    let (err, outside) = held_out_errors(model.as_ref(), &test, refit_frame, &lo, &hi);
+    let held = Errors::of(&err);
+    Ok((
+        Fold {
+            label: labels[f].clone(),
+            trained_on: train.len(),
+            parameters: model.parameters(),
+            held_out: held,
+            outside_ranges: outside.iter().filter(|&&o| o).count(),
+        },
+        err,
+        outside,
+    ))
+}
+
+/// The estimate of `spec` with `folds` from its folds' results, in fold order.
+fn assemble(spec: &dyn Fitter, folds: &Folds, results: Vec<FoldResult>, robot: &Robot) -> Estimate {
     let u = robot.units;
     let mut all = Vec::new();
     let (mut inside, mut out) = (Vec::new(), Vec::new());
-    let mut folds = Vec::new();
+    let mut done = Vec::new();
     for (mut fd, err, outside) in results {
         for (e, o) in err.iter().zip(&outside) {
             all.push(*e);
@@ -509,7 +617,7 @@ fn estimate_on(
             }
         }
         fd.held_out = to_file_units(fd.held_out, u);
-        folds.push(fd);
+        done.push(fd);
     }
     let se = |v: Vec<f64>| -> f64 {
         let n = v.len();
@@ -520,17 +628,79 @@ fn estimate_on(
         let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64;
         (var / n as f64).sqrt()
     };
-    Ok(Estimate {
-        scheme,
+    Estimate {
+        scheme: folds.scheme,
         model: spec.name(),
         held_out: to_file_units(Errors::of(&all), u),
-        mean_se: se(folds.iter().map(|f| f.held_out.mean).collect()),
-        rms_se: se(folds.iter().map(|f| f.held_out.rms).collect()),
+        mean_se: se(done.iter().map(|f| f.held_out.mean).collect()),
+        rms_se: se(done.iter().map(|f| f.held_out.rms).collect()),
         inside_ranges: to_file_units(Errors::of(&inside), u),
         outside_ranges: to_file_units(Errors::of(&out), u),
-        frame_refitted: refit_frame,
-        folds,
-    })
+        frame_refitted: folds.refit_frame,
+        folds: done,
+    }
+}
+
+/// Every cross-validation of `plan` on `data`, their folds fitted as one pool of tasks on at
+/// most `workers` threads (so the cores stay busy across models, not only within one model's
+/// K folds), the larger models' folds started first. Each fold's fit and errors depend only on
+/// its model and rows, and the results are gathered in plan and fold order, so the estimates are
+/// the same bytes on any number of cores; the first error in plan and fold order wins, as if the
+/// folds were fitted one after the other. `progress(done, total, what)` is told as folds start
+/// and finish.
+pub fn estimate_all(
+    workers: usize,
+    plan: &[Planned],
+    data: &Measurements,
+    meta: &LogMeta,
+    robot: &Robot,
+    progress: &(dyn Fn(usize, usize, &str) + Sync),
+) -> Result<Vec<Estimate>> {
+    let mut members = Vec::with_capacity(plan.len());
+    for p in plan {
+        members.push(fold_members(p.folds, data)?);
+    }
+    // Tasks in plan and fold order; started largest model first (a stable order on the
+    // parameter count, which does not change any result).
+    let tasks: Vec<(usize, usize)> = plan
+        .iter()
+        .enumerate()
+        .flat_map(|(i, p)| (0..p.folds.labels.len()).map(move |f| (i, f)))
+        .collect();
+    let mut start: Vec<usize> = (0..tasks.len()).collect();
+    start.sort_by_key(|&t| std::cmp::Reverse(plan[tasks[t].0].spec.size()));
+    let total = tasks.len();
+    let done = AtomicUsize::new(0);
+    let what = |t: usize| {
+        let (i, f) = tasks[t];
+        let p = &plan[i];
+        let scheme = match p.folds.scheme {
+            Scheme::KFold => "fold",
+            Scheme::LeaveCampaignOut => "campaign",
+        };
+        format!(
+            "{scheme} {} of {}: {}",
+            p.folds.labels[f],
+            p.folds.labels.len(),
+            p.spec.name()
+        )
+    };
+    let mut results = parallel_in_order(workers, &start, |t| {
+        progress(done.load(Ordering::Relaxed), total, &what(t));
+        let (i, f) = tasks[t];
+        let r = run_fold(plan[i].spec, data, meta, plan[i].folds, &members[i], f);
+        let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+        progress(d, total, &what(t));
+        r
+    })?
+    .into_iter();
+    Ok(plan
+        .iter()
+        .map(|p| {
+            let k = p.folds.labels.len();
+            assemble(p.spec, p.folds, results.by_ref().take(k).collect(), robot)
+        })
+        .collect())
 }
 
 fn to_file_units(e: Errors, u: crate::units::Units) -> Errors {
@@ -541,26 +711,40 @@ fn to_file_units(e: Errors, u: crate::units::Units) -> Errors {
     }
 }
 
-/// `f(0..n)` on up to `workers` threads, results in index order; the first error (lowest index)
-/// wins.
-pub(crate) fn parallel_on<T: Send>(
+/// `f(i)` for every `i` of `start` (a permutation of `0..start.len()`), started in that order
+/// on up to `workers` threads; the results in index order, the first error (lowest index)
+/// winning.
+fn parallel_in_order<T: Send>(
     workers: usize,
-    n: usize,
+    start: &[usize],
     f: impl Fn(usize) -> Result<T> + Sync,
 ) -> Result<Vec<T>> {
+    let n = start.len();
     let workers = workers.min(n);
-    let slots: Vec<Mutex<Option<Result<T>>>> = (0..n).map(|_| Mutex::new(None)).collect();
     if workers <= 1 {
-        return (0..n).map(&f).collect();
+        let mut slots: Vec<Option<Result<T>>> = (0..n).map(|_| None).collect();
+        for &i in start {
+            slots[i] = Some(f(i));
+        }
+        return slots
+            .into_iter()
+            .map(|s| {
+                s.unwrap_or_else(|| {
+                    Err(Error::Failed("a cross-validation task was not run".into()))
+                })
+            })
+            .collect();
     }
+    let slots: Vec<Mutex<Option<Result<T>>>> = (0..n).map(|_| Mutex::new(None)).collect();
     let next = AtomicUsize::new(0);
     std::thread::scope(|s| {
         for _ in 0..workers {
             s.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                if i >= n {
+                let k = next.fetch_add(1, Ordering::Relaxed);
+                if k >= n {
                     break;
                 }
+                let i = start[k];
                 let r = f(i);
                 *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
             });
@@ -576,16 +760,15 @@ pub(crate) fn parallel_on<T: Send>(
         .collect()
 }
 
-/// The CV report of `spec` on the training measurements: seeded K-fold, and leave-campaign-out
-/// when the rows carry two or more campaigns.
-pub fn cross_validate(
-    spec: &dyn Fitter,
+/// The folds of a CV report on `train` (rows described by `meta`): seeded K-fold, then
+/// leave-campaign-out when the rows carry two or more campaigns; or the error that `k` does not
+/// fit the data.
+pub fn plan_folds(
     train: &Measurements,
     meta: &LogMeta,
     k: usize,
     cfg: &Config,
-    robot: &Robot,
-) -> Result<CvReport> {
+) -> Result<Vec<Folds>> {
     if k < 2 {
         return Err(Error::Usage(format!(
             "--cv must be at least 2 folds, found {k}"
@@ -598,34 +781,69 @@ pub fn cross_validate(
             train.len()
         )));
     }
-    let folds = Folds {
+    let mut out = vec![Folds {
         fold: kfold_assignment(train.len(), k, cfg.seed),
         labels: (1..=k).map(|i| i.to_string()).collect(),
         scheme: Scheme::KFold,
         refit_frame: false,
-    };
-    let k_fold = estimate(spec, train, meta, &folds, robot)?;
-    let leave_campaign_out = match &meta.campaigns {
-        Some(c) => {
-            let (names, fold) = campaign_assignment(c);
-            if names.len() >= 2 {
-                let folds = Folds {
-                    fold,
-                    labels: names,
-                    scheme: Scheme::LeaveCampaignOut,
-                    refit_frame: cfg.base != BaseMode::Fixed,
-                };
-                Some(estimate(spec, train, meta, &folds, robot)?)
-            } else {
-                None
-            }
+    }];
+    if let Some(c) = &meta.campaigns {
+        let (names, fold) = campaign_assignment(c);
+        if names.len() >= 2 {
+            out.push(Folds {
+                fold,
+                labels: names,
+                scheme: Scheme::LeaveCampaignOut,
+                refit_frame: cfg.base != BaseMode::Fixed,
+            });
         }
-        None => None,
-    };
-    Ok(CvReport {
-        k_fold,
-        leave_campaign_out,
-    })
+    }
+    Ok(out)
+}
+
+/// The CV reports of several models on the same training measurements and folds
+/// ([`plan_folds`]), all their folds fitted in one pool ([`estimate_all`]).
+pub fn cross_validate_all(
+    specs: &[&dyn Fitter],
+    train: &Measurements,
+    meta: &LogMeta,
+    k: usize,
+    cfg: &Config,
+    robot: &Robot,
+    progress: &(dyn Fn(usize, usize, &str) + Sync),
+) -> Result<Vec<CvReport>> {
+    let folds = plan_folds(train, meta, k, cfg)?;
+    let plan: Vec<Planned> = specs
+        .iter()
+        .flat_map(|&spec| folds.iter().map(move |folds| Planned { spec, folds }))
+        .collect();
+    let mut est = estimate_all(threads(), &plan, train, meta, robot, progress)?.into_iter();
+    Ok(specs
+        .iter()
+        .map(|_| {
+            let k_fold = est.next().expect("one estimate per planned scheme");
+            let leave_campaign_out = (folds.len() > 1).then(|| est.next().expect("planned"));
+            CvReport {
+                k_fold,
+                leave_campaign_out,
+            }
+        })
+        .collect())
+}
+
+/// The CV report of `spec` on the training measurements: seeded K-fold, and leave-campaign-out
+/// when the rows carry two or more campaigns.
+pub fn cross_validate(
+    spec: &dyn Fitter,
+    train: &Measurements,
+    meta: &LogMeta,
+    k: usize,
+    cfg: &Config,
+    robot: &Robot,
+) -> Result<CvReport> {
+    let none = |_: usize, _: usize, _: &str| {};
+    let mut r = cross_validate_all(&[spec], train, meta, k, cfg, robot, &none)?;
+    Ok(r.remove(0))
 }
 
 /// Summary lines of a CV report.

@@ -343,18 +343,18 @@ impl std::fmt::Debug for ProgressFn {
 
 /// Climb the ladder on the training measurements with `k` folds: the report and the chosen spec.
 #[allow(clippy::too_many_arguments)]
-pub fn climb(
-    robot: &Robot,
-    set: &ParamSet,
+pub fn climb<'a>(
+    robot: &'a Robot,
+    set: &'a ParamSet,
     train: &Measurements,
     meta: &LogMeta,
     k: usize,
-    cfg: &Config,
+    cfg: &'a Config,
     weight: f64,
     progress: Progress,
 ) -> Result<(LadderReport, ModelSpec)> {
     let ridge = model::ridge_weight(cfg.ridge_maps, robot.reach());
-    let fitter = |spec: &ModelSpec| ModelFitter {
+    let fitter = |spec: &ModelSpec| ModelFitter::<'a> {
         robot,
         set,
         cfg,
@@ -369,19 +369,34 @@ pub fn climb(
         .map(|j| j.kind == JointType::Revolute)
         .collect();
     let joints: Vec<Vec<f64>> = (0..train.len()).map(|i| train.joints(i).to_vec()).collect();
-    let mut rungs: Vec<(ModelSpec, Rung)> = Vec::new();
-    let total = 3 + SPLINE_SPACINGS_DEG.len();
-    // Term coefficients a simpler rung found unidentifiable (the compliance terms' pattern is the
-    // chain's) are held in the richer rungs too, which spares their explanations.
+    // The folds of every rung, as their progress counts them (a campaign column doubles them).
+    let per_rung = k + meta.campaigns.as_ref().map_or(0, |c| {
+        let n = cv::campaign_assignment(c).0.len();
+        if n >= 2 {
+            n
+        } else {
+            0
+        }
+    });
+    let most = 3 + SPLINE_SPACINGS_DEG.len();
+    let total = most * (1 + per_rung);
+    // First every rung's identifiability analysis on the whole training split, one after the
+    // other: term coefficients a simpler rung found unidentifiable (the compliance terms' pattern
+    // is the chain's) are held in the richer rungs too, which spares their explanations. The
+    // folds of a rung free what the whole training split identifies.
+    let mut rungs: Vec<(ModelSpec, ModelFitter<'a>, usize)> = Vec::new();
     let mut held: Vec<String> = Vec::new();
-    let run_rung = |spec: ModelSpec,
-                    rungs: &mut Vec<(ModelSpec, Rung)>,
-                    held: &mut Vec<String>|
-     -> Result<()> {
+    let mut add_rung = |spec: ModelSpec,
+                        rungs: &mut Vec<(ModelSpec, ModelFitter<'a>, usize)>|
+     -> Result<cv::Analysed> {
         let mut f = fitter(&spec);
         f.exclude = held.clone();
-        progress(rungs.len(), total, &f.name());
-        let whole = f.fit_chain(train, meta)?;
+        progress(
+            rungs.len(),
+            total,
+            &format!("identifiability: {}", f.name()),
+        );
+        let whole = f.analyse(train, meta)?;
         // Spline coefficients are numbered per knot spacing, so only the others carry over.
         held.extend(
             whole
@@ -390,29 +405,21 @@ pub fn climb(
                 .filter(|n| !n.contains(".spline."))
                 .cloned(),
         );
-        let parameters = whole.parameters;
-        // The folds free what the whole training split identifies.
-        f.keep = Some(whole.identified);
-        let report = cv::cross_validate(&f, train, meta, k, cfg, robot)?;
-        rungs.push((
-            spec,
-            Rung {
-                model: f.name(),
-                parameters,
-                cv: report,
-            },
-        ));
-        Ok(())
+        let parameters = whole.identified.len();
+        f.keep = Some(whole.identified.clone());
+        rungs.push((spec, f, parameters));
+        Ok(whole)
     };
-    run_rung(ModelSpec::geometric(), &mut rungs, &mut held)?;
+    add_rung(ModelSpec::geometric(), &mut rungs)?;
+    // A --cv that does not fit the data stops here, after the geometric rung, as it always has.
+    cv::plan_folds(train, meta, k, cfg)?;
     let compliance = ModelSpec {
         terms: vec![TermSpec::Compliance { joints: None }],
     };
-    run_rung(compliance.clone(), &mut rungs, &mut held)?;
-    // Harmonic orders from the residual of the compliance rung on the whole training split.
-    let mut f = fitter(&compliance);
-    f.exclude = held.clone();
-    let fitted = f.fit_chain(train, meta)?;
+    add_rung(compliance.clone(), &mut rungs)?;
+    // Harmonic orders from the residual of the compliance rung on the whole training split: the
+    // rung's fit of what it identifies.
+    let fitted = rungs[1].1.fit_chain(train, meta)?;
     let (res, jj) = residuals_and_joint_jacobians(&fitted, train);
     let orders = search_harmonics(&res, &jj, &joints, &revolute, MAX_ORDER, MAX_HARMONICS);
     let mut with_harmonics = compliance.clone();
@@ -425,7 +432,7 @@ pub fn climb(
         }
     }
     if with_harmonics != compliance {
-        run_rung(with_harmonics.clone(), &mut rungs, &mut held)?;
+        add_rung(with_harmonics.clone(), &mut rungs)?;
     }
     // Joints that gain from a spline, on the same residual (the harmonics model the same
     // physics, so after them little is left to show which joints have it).
@@ -445,10 +452,33 @@ pub fn climb(
                 spacing: (robot.units.ang_out(s.to_radians()) * 1e9).round() / 1e9,
                 joints: Some(gain.clone()),
             });
-            run_rung(spec, &mut rungs, &mut held)?;
+            add_rung(spec, &mut rungs)?;
         }
     }
-    progress(rungs.len(), rungs.len(), "");
+    // Then the folds of every rung, in one pool over the cores.
+    let analysed = rungs.len();
+    let fold_total = rungs.len() * per_rung;
+    let specs: Vec<&dyn cv::Fitter> = rungs.iter().map(|r| &r.1 as &dyn cv::Fitter).collect();
+    let shown = |done: usize, _: usize, what: &str| {
+        progress(analysed + done, analysed + fold_total, what);
+    };
+    let reports = cv::cross_validate_all(&specs, train, meta, k, cfg, robot, &shown)?;
+    progress(analysed + fold_total, analysed + fold_total, "");
+    let rungs: Vec<(ModelSpec, Rung)> = rungs
+        .into_iter()
+        .zip(reports)
+        .map(|((spec, f, parameters), cv)| {
+            let model = f.name();
+            (
+                spec,
+                Rung {
+                    model,
+                    parameters,
+                    cv,
+                },
+            )
+        })
+        .collect();
     let scored: Vec<Rung> = rungs.iter().map(|r| r.1.clone()).collect();
     let (chosen, judged_on, note) = choose(&scored);
     let spec = rungs[chosen].0.clone();
