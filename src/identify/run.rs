@@ -23,7 +23,7 @@ use super::report::{
     SplitRecord, Status, TestFit,
 };
 use super::robust::{self, OutlierReport, RobustFit, RobustOptions};
-use super::solver::{Solution, SolverKind, SolverOptions};
+use super::solver::{Solution, SolverKind, SolverOptions, Stop};
 use super::Problem;
 use crate::error::{Error, Location, Result};
 use crate::kinematics::{register, rotation_vector, Chain, Compiled, Frame};
@@ -869,24 +869,7 @@ pub fn identify(
             c.a, c.b, c.r
         ));
     }
-    if !sol.converged() {
-        warnings.push(format!("did not converge: {}", sol.stop.describe()));
-    }
-    // The objective the fit minimised, at the start and at the answer.
-    let scale = result.robust.map(|r| r.scale);
-    let status = Status::of(
-        sol.stop,
-        robust::objective(&result.norms_start, cfg.robust.loss, scale),
-        robust::objective(&result.norms, cfg.robust.loss, scale),
-    );
-    if status == Status::WorseThanStart {
-        warnings.push(worse_warning(
-            cfg.solver,
-            u.len_out(rms(sp0)),
-            u.len_out(rms(sp1)),
-            u.length.name(),
-        ));
-    }
+    let start_chain = start.chain();
     let joints: Vec<&[f64]> = (0..m).map(|i| train.joints(i)).collect();
     // The chain's own parameters; error-model coefficients are not chain elements.
     let geometric = ParamSet {
@@ -895,33 +878,29 @@ pub fn identify(
             .cloned()
             .collect(),
     };
-    let status = match crate::measure::plausibility::implausible_result(
-        &start.chain(),
-        &result.chain,
-        &geometric.elements(),
-        &geometric.names(),
-        &joints,
-        robot.reach(),
-        u,
-    ) {
-        Some(w) if status != Status::WorseThanStart => {
-            warnings.push(w);
-            Status::Implausible
-        }
-        _ => status,
-    };
-    let outlier_list = result.outliers.clone();
-    let outliers = OutlierReport::new(
+    let tmeta = meta.subset(&train_idx);
+    let (status, outliers) = judge(
+        &Ending {
+            stop: sol.stop,
+            norms_start: &result.norms_start,
+            norms: &result.norms,
+            robust_fit: result.robust,
+            rms: (rms(sp0), rms(sp1)),
+            start: &start_chain,
+            chain: &result.chain,
+            elements: &geometric.elements(),
+            names: &geometric.names(),
+            joints: &joints,
+            outliers: &result.outliers,
+            lines: &tmeta.lines,
+            ids: tmeta.ids.as_deref(),
+        },
+        robot,
+        cfg.solver,
         &cfg.robust,
-        result.robust,
-        &outlier_list,
-        &meta.subset(&train_idx).lines,
-        meta.subset(&train_idx).ids.as_deref(),
-        |v| u.len_out(v),
+        &meta.source,
+        &mut warnings,
     );
-    if let Some(w) = outliers.warning(&meta.source, u.length.name()) {
-        warnings.push(w);
-    }
     if let Some(s) = result.search.as_ref().filter(|s| !s.on_bound.is_empty()) {
         warnings.push(format!(
             "the search ended on the edge of its box for {}: the true values may lie outside; widen --bounds (now +-{} {}, +-{} {})",
@@ -1020,7 +999,6 @@ pub fn identify(
         campaigns: None,
         ladder: ladder.map(|l| l.0),
     };
-    let summary = summary(&report, robot);
     let mut calibrated = calib_robot_vals;
     match &result.model {
         Some(fitted) => calibrated.model = Some(crate::model::record::record_of(robot, fitted)),
@@ -1037,53 +1015,185 @@ pub fn identify(
             }
         }
     }
-    let split_record = SplitRecord {
-        log_rows: data.len(),
-        set_column: meta.sets.is_some(),
-        train: cfg.train,
-        seed: cfg.seed,
-    };
-    let info = CalibrationRecord::new(
-        robot,
-        &calibrated,
-        &meta.source,
-        &report,
-        split_record,
-        None,
-    )
-    .to_table();
-    calibrated.calibration = Some(info);
-    if cfg.robust.drop_outliers && !outlier_list.is_empty() {
-        // Refit without them, on the same split.
-        let (keep, sets) = without_outliers(&train_idx, &test_idx, &outlier_list);
-        let mut meta2 = meta.subset(&keep);
-        meta2.sets = Some(sets);
-        let cfg2 = Config {
-            train: None,
-            robust: RobustOptions {
-                drop_outliers: false,
-                ..cfg.robust
-            },
-            ..cfg.clone()
-        };
-        let mut again = identify(robot, params, &data.subset(&keep), &meta2, &cfg2)?;
-        if let Some(info) = again.calibrated.calibration.as_mut() {
-            split_record.write(info);
-        }
-        let r = &mut again.report;
-        r.outliers.dropped = report.outliers.rows.clone();
-        r.warnings
-            .push(robust::dropped_warning(&r.outliers.dropped, &meta.source));
-        again.summary = self::summary(r, robot);
-        return Ok(again);
-    }
-    Ok(Outcome {
+    let outcome = Outcome {
         calibrated,
         model: result.model,
         chain: result.chain,
         report,
-        summary,
-    })
+        summary: String::new(),
+    };
+    let rows = Provenance {
+        source: &meta.source,
+        planes: None,
+        split: SplitRecord {
+            log_rows: data.len(),
+            set_column: meta.sets.is_some(),
+            train: cfg.train,
+            seed: cfg.seed,
+        },
+        train: &train_idx,
+        test: &test_idx,
+    };
+    conclude(
+        robot,
+        outcome,
+        &rows,
+        cfg.robust.drop_outliers,
+        &result.outliers,
+        |keep, sets| {
+            let mut meta2 = meta.subset(keep);
+            meta2.sets = Some(sets);
+            let cfg2 = Config {
+                train: None,
+                robust: RobustOptions {
+                    drop_outliers: false,
+                    ..cfg.robust
+                },
+                ..cfg.clone()
+            };
+            identify(robot, params, &data.subset(keep), &meta2, &cfg2)
+        },
+    )
+}
+
+/// One fit's ending, what [`judge`] reads: the same for every measurement kind.
+pub(crate) struct Ending<'a> {
+    /// Why the solver stopped.
+    pub(crate) stop: Stop,
+    /// Residual norm of every training measurement (mm) at the start.
+    pub(crate) norms_start: &'a [f64],
+    /// And at the answer.
+    pub(crate) norms: &'a [f64],
+    /// What a robust fit did.
+    pub(crate) robust_fit: Option<RobustFit>,
+    /// RMS error (mm) at the start and at the answer, for the worse-than-start warning.
+    pub(crate) rms: (f64, f64),
+    /// The start chain.
+    pub(crate) start: &'a Chain,
+    /// The calibrated chain.
+    pub(crate) chain: &'a Chain,
+    /// The chain elements fitted.
+    pub(crate) elements: &'a [usize],
+    /// Their names.
+    pub(crate) names: &'a [String],
+    /// The training joints.
+    pub(crate) joints: &'a [&'a [f64]],
+    /// The outliers found ([`robust::find_outliers`]).
+    pub(crate) outliers: &'a [robust::Outlier],
+    /// The training rows' lines in the log.
+    pub(crate) lines: &'a [u64],
+    /// And their ids.
+    pub(crate) ids: Option<&'a [String]>,
+}
+
+/// Judge a fit, the same for every measurement kind: the warning of a fit that did not
+/// converge, the status (converged, worse than the start model by the objective the fit
+/// minimised, implausible by [`crate::measure::plausibility::implausible_result`]) and the
+/// outlier report, their warnings pushed in that order.
+pub(crate) fn judge(
+    e: &Ending,
+    robot: &Robot,
+    solver: SolverKind,
+    robust: &RobustOptions,
+    source: &str,
+    warnings: &mut Vec<String>,
+) -> (Status, OutlierReport) {
+    let u = robot.units;
+    if !e.stop.converged() {
+        warnings.push(format!("did not converge: {}", e.stop.describe()));
+    }
+    // The objective the fit minimised, at the start and at the answer.
+    let scale = e.robust_fit.map(|r| r.scale);
+    let status = Status::of(
+        e.stop,
+        robust::objective(e.norms_start, robust.loss, scale),
+        robust::objective(e.norms, robust.loss, scale),
+    );
+    if status == Status::WorseThanStart {
+        warnings.push(worse_warning(
+            solver,
+            u.len_out(e.rms.0),
+            u.len_out(e.rms.1),
+            u.length.name(),
+        ));
+    }
+    let status = match crate::measure::plausibility::implausible_result(
+        e.start,
+        e.chain,
+        e.elements,
+        e.names,
+        e.joints,
+        robot.reach(),
+        u,
+    ) {
+        Some(w) if status != Status::WorseThanStart => {
+            warnings.push(w);
+            Status::Implausible
+        }
+        _ => status,
+    };
+    let outliers = OutlierReport::new(robust, e.robust_fit, e.outliers, e.lines, e.ids, |v| {
+        u.len_out(v)
+    });
+    if let Some(w) = outliers.warning(source, u.length.name()) {
+        warnings.push(w);
+    }
+    (status, outliers)
+}
+
+/// Where a run's rows came from: the `[calibration]` record's log, plane file and split, and the
+/// training and held-out row indices a refit without outliers keeps.
+pub(crate) struct Provenance<'a> {
+    /// The log.
+    pub(crate) source: &'a str,
+    /// The plane file of a touch log.
+    pub(crate) planes: Option<&'a str>,
+    /// How the rows were split.
+    pub(crate) split: SplitRecord,
+    /// The training rows.
+    pub(crate) train: &'a [usize],
+    /// The held-out rows.
+    pub(crate) test: &'a [usize],
+}
+
+/// The end of every run, whatever it measured: the summary ([`summary`]), the `[calibration]`
+/// record on the calibrated robot (written only by [`CalibrationRecord::to_table`]) and, when
+/// `drop_outliers` and there are `outliers`, the refit without them: `refit` runs the same
+/// identification on the kept rows with the `set` labels that keep the split.
+pub(crate) fn conclude(
+    robot: &Robot,
+    mut outcome: Outcome,
+    from: &Provenance,
+    drop_outliers: bool,
+    outliers: &[robust::Outlier],
+    refit: impl FnOnce(&[usize], Vec<Split>) -> Result<Outcome>,
+) -> Result<Outcome> {
+    outcome.summary = summary(&outcome.report, robot);
+    let info = CalibrationRecord::new(
+        robot,
+        &outcome.calibrated,
+        from.source,
+        &outcome.report,
+        from.split,
+        from.planes,
+    )
+    .to_table();
+    outcome.calibrated.calibration = Some(info);
+    if drop_outliers && !outliers.is_empty() {
+        // Refit without them, on the same split.
+        let (keep, sets) = without_outliers(from.train, from.test, outliers);
+        let mut again = refit(&keep, sets)?;
+        if let Some(info) = again.calibrated.calibration.as_mut() {
+            from.split.write(info);
+        }
+        let r = &mut again.report;
+        r.outliers.dropped = outcome.report.outliers.rows.clone();
+        r.warnings
+            .push(robust::dropped_warning(&r.outliers.dropped, from.source));
+        again.summary = summary(r, robot);
+        return Ok(again);
+    }
+    Ok(outcome)
 }
 
 /// The row indices of a refit without `outliers` (block indices into `train`): the training rows

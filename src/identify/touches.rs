@@ -14,9 +14,7 @@
 //!    touches) and after (the calibrated robot against the identified planes), on the training
 //!    and the held-out touches.
 
-use super::report::{
-    CalibrationRecord, Correlation, Fit, ParameterEstimate, Report, SplitRecord, Status, TestFit,
-};
+use super::report::{Correlation, Fit, ParameterEstimate, Report, SplitRecord, TestFit};
 use super::run::{self, BaseMode, MeasureKind, Outcome};
 use crate::error::{Error, Location, Result};
 use crate::kinematics::Chain;
@@ -27,7 +25,7 @@ use crate::measure::planes::{check_touches, Planes, Touches};
 use crate::params::ParamSet;
 use crate::robot::Robot;
 use crate::solve::lm::{self, inverse_normal, LmOptions};
-use crate::solve::robust::{self, Loss, OutlierReport, RobustOptions};
+use crate::solve::robust::{self, Loss, RobustOptions};
 use crate::solve::solver::{Solver, SolverKind};
 use crate::solve::{identifiability, normal_equations};
 use serde::Serialize;
@@ -375,56 +373,35 @@ pub fn identify_planes(
             c.a, c.b, c.r
         ));
     }
-    if !stop.converged() {
-        warnings.push(format!("did not converge: {}", stop.describe()));
-    }
     let abs = |v: &[f64]| v.iter().map(|d| d.abs()).collect::<Vec<f64>>();
     let (norms_start, norms) = (abs(&all_before), abs(&all_after));
-    let scale = robust_fit.map(|r| r.scale);
-    let status = Status::of(
-        stop,
-        robust::objective(&norms_start, cfg.robust.loss, scale),
-        robust::objective(&norms, cfg.robust.loss, scale),
-    );
-    if status == Status::WorseThanStart {
-        warnings.push(run::worse_warning(
-            cfg.solver,
-            u.len_out(rms(&all_before)),
-            u.len_out(rms(&all_after)),
-            u.length.name(),
-        ));
-    }
-    let joints: Vec<&[f64]> = (0..train.len()).map(|i| train.joints(i)).collect();
-    let status = match crate::measure::plausibility::implausible_result(
-        &chain0,
-        &chain,
-        &elements,
-        &free.names(),
-        &joints,
-        robot.reach(),
-        u,
-    ) {
-        Some(w) if status != Status::WorseThanStart => {
-            warnings.push(w);
-            Status::Implausible
-        }
-        _ => status,
-    };
     let outlier_list =
         robust::find_outliers(&prob, &x, train.len(), &norms, cfg.robust.loss, &|p, x0| {
             lm::solve(p, x0, &cfg.lm)
         })?;
-    let outliers = OutlierReport::new(
+    let joints: Vec<&[f64]> = (0..train.len()).map(|i| train.joints(i)).collect();
+    let (status, outliers) = run::judge(
+        &run::Ending {
+            stop,
+            norms_start: &norms_start,
+            norms: &norms,
+            robust_fit,
+            rms: (rms(&all_before), rms(&all_after)),
+            start: &chain0,
+            chain: &chain,
+            elements: &elements,
+            names: &free.names(),
+            joints: &joints,
+            outliers: &outlier_list,
+            lines: &train.meta.lines,
+            ids: train.meta.ids.as_deref(),
+        },
+        robot,
+        cfg.solver,
         &cfg.robust,
-        robust_fit,
-        &outlier_list,
-        &train.meta.lines,
-        train.meta.ids.as_deref(),
-        |v| u.len_out(v),
+        &meta.source,
+        &mut warnings,
     );
-    if let Some(w) = outliers.warning(&meta.source, u.length.name()) {
-        warnings.push(w);
-    }
     let (cond, observability) = run::diagnostics(&normal, m);
     // Held-out touches.
     let test_dev = test.as_ref().map(|t| {
@@ -497,55 +474,45 @@ pub fn identify_planes(
         campaigns: None,
         ladder: None,
     };
-    let summary = run::summary(&report, robot);
-    let mut calibrated = calibrated_vals;
-    let split_record = SplitRecord {
-        log_rows: touches.len(),
-        set_column: meta.sets.is_some(),
-        train: cfg.train,
-        seed: cfg.seed,
-    };
-    let info = CalibrationRecord::new(
-        robot,
-        &calibrated,
-        &meta.source,
-        &report,
-        split_record,
-        Some(&planes.source),
-    )
-    .to_table();
-    calibrated.calibration = Some(info);
-    if cfg.robust.drop_outliers && !outlier_list.is_empty() {
-        // Refit without them, on the same split.
-        let (keep, sets) = run::without_outliers(&train_idx, &test_idx, &outlier_list);
-        let mut fewer = touches.subset(&keep);
-        fewer.meta.sets = Some(sets);
-        let cfg2 = PlanesConfig {
-            train: None,
-            robust: RobustOptions {
-                drop_outliers: false,
-                ..cfg.robust
-            },
-            ..cfg.clone()
-        };
-        let mut again = identify_planes(robot, params, planes, &fewer, &cfg2)?;
-        if let Some(info) = again.calibrated.calibration.as_mut() {
-            split_record.write(info);
-        }
-        let r = &mut again.report;
-        r.outliers.dropped = report.outliers.rows.clone();
-        r.warnings
-            .push(robust::dropped_warning(&r.outliers.dropped, &meta.source));
-        again.summary = run::summary(r, robot);
-        return Ok(again);
-    }
-    Ok(Outcome {
-        calibrated,
+    let outcome = Outcome {
+        calibrated: calibrated_vals,
         chain,
         model: None,
         report,
-        summary,
-    })
+        summary: String::new(),
+    };
+    let rows = run::Provenance {
+        source: &meta.source,
+        planes: Some(&planes.source),
+        split: SplitRecord {
+            log_rows: touches.len(),
+            set_column: meta.sets.is_some(),
+            train: cfg.train,
+            seed: cfg.seed,
+        },
+        train: &train_idx,
+        test: &test_idx,
+    };
+    run::conclude(
+        robot,
+        outcome,
+        &rows,
+        cfg.robust.drop_outliers,
+        &outlier_list,
+        |keep, sets| {
+            let mut fewer = touches.subset(keep);
+            fewer.meta.sets = Some(sets);
+            let cfg2 = PlanesConfig {
+                train: None,
+                robust: RobustOptions {
+                    drop_outliers: false,
+                    ..cfg.robust
+                },
+                ..cfg.clone()
+            };
+            identify_planes(robot, params, planes, &fewer, &cfg2)
+        },
+    )
 }
 
 /// The first pair of touches (earlier, later) on the same plane with the same joints, if any.
