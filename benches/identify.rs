@@ -13,9 +13,10 @@
 mod common;
 
 use common::process_cpu_ns;
-use kincal::identify::run::{self, Config, Measurements};
+use kincal::identify::run::{self, Config};
 use kincal::kinematics::Compiled;
 use kincal::measure::logs::LogMeta;
+use kincal::measure::Measurements;
 use kincal::measure::Points;
 use kincal::params;
 use kincal::robot::Robot;

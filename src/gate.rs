@@ -8,8 +8,8 @@
 
 use crate::error::{Error, Result};
 use crate::evaluate::{Evaluation, GroupKey};
-use crate::identify::run::Measurements;
 use crate::measure::logs::Split;
+use crate::measure::Measurements;
 use crate::model::Kinematics;
 use crate::units::Units;
 

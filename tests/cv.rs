@@ -244,8 +244,9 @@ fn bad_fold_counts_are_usage_errors() {
 // ---- The model ladder (library level: the truth carries error-model terms) ----
 
 use kincal::identify::ladder;
-use kincal::identify::run::{Config, Measurements};
+use kincal::identify::run::Config;
 use kincal::measure::logs::LogMeta;
+use kincal::measure::Measurements;
 use kincal::measure::Points;
 use kincal::model::{ErrorModel, ModelSpec, TermSpec};
 use rand::SeedableRng;

@@ -7,9 +7,10 @@ use common::{
     data_path, kincal, library_robot, load_robot, read_json, robot_path, stderr_text, stdout_text,
 };
 use kincal::identify::lm::Damping;
-use kincal::identify::run::{self, BaseMode, Config, Measurements};
+use kincal::identify::run::{self, BaseMode, Config};
 use kincal::identify::solver::SolverKind;
 use kincal::measure::logs::{LogMeta, Split};
+use kincal::measure::Measurements;
 use kincal::measure::{Points, Poses};
 use kincal::params;
 use kincal::robot::Robot;

@@ -7,9 +7,10 @@
 mod common;
 
 use common::*;
-use kincal::identify::run::{identify, Config as IdentifyConfig, Measurements};
+use kincal::identify::run::{identify, Config as IdentifyConfig};
 use kincal::kinematics::Chain;
 use kincal::measure::logs::LogMeta;
+use kincal::measure::Measurements;
 use kincal::measure::Points;
 use kincal::plan::{self, Config, Criterion};
 use kincal::robot::Robot;

@@ -3,10 +3,11 @@
 use super::logargs::LogArgs;
 use crate::error::{Error, Result};
 use crate::evaluate::{
-    self, check_calibrated, plot, read_log, report, BaseMode, Evaluation, Kind, Measured, ModelSpec,
+    self, check_calibrated, plot, read_log, report, BaseMode, Evaluation, Measured, ModelSpec,
 };
 use crate::io::{Input, Output, OutputTarget};
 use crate::measure::planes::{touches_from_table, Planes};
+use crate::measure::MeasureKind;
 use crate::robot::Robot;
 use clap::Args;
 use std::path::PathBuf;
@@ -209,7 +210,7 @@ pub fn run(a: EvaluateArgs) -> Result<()> {
     let (table, kind) = read_log(&input, &nominal, &format)?;
     let mut iso = None;
     let eval = match kind {
-        Kind::Points | Kind::Poses => {
+        MeasureKind::Points | MeasureKind::Poses => {
             if let Some(pf) = &a.planes {
                 return Err(Error::Usage(format!(
                     "--planes {} is for touch logs, and {} has no 'plane' column",
@@ -258,7 +259,7 @@ pub fn run(a: EvaluateArgs) -> Result<()> {
             }
             Evaluation::Points(r)
         }
-        Kind::Touches => {
+        MeasureKind::Planes => {
             let Some(pf) = &a.planes else {
                 return Err(Error::Usage(format!(
                     "{} is a touch log (it has a 'plane' column): give the plane file with --planes",

@@ -6,15 +6,14 @@ use crate::error::{Error, Result};
 use crate::identify::lm::Damping;
 use crate::identify::report::Status;
 use crate::identify::robust::{Loss, RobustOptions};
-use crate::identify::run::{self, BaseMode, Config, Measurements};
+use crate::identify::run::{self, BaseMode, Config};
 use crate::identify::solver::{Observer, SharedObserver, SolverKind};
 use crate::identify::touches::{identify_planes, PlanesConfig};
 use crate::io::{Input, Output, OutputTarget};
-use crate::measure::logs::{
-    points_from_table, poses_from_table, read_log_table_with, LogKind, LogMeta,
-};
+use crate::measure::logs::{points_from_table, poses_from_table, read_log_table_with, LogMeta};
 use crate::measure::planes::{read_touches_with, Planes};
 use crate::measure::plausibility;
+use crate::measure::{MeasureKind, Measurements};
 use crate::params;
 use crate::robot::Robot;
 use clap::{Args, ValueEnum};
@@ -681,7 +680,7 @@ fn read_measurements(
     let as_poses = match a.measure {
         Some(MeasureArg::Points) => false,
         Some(MeasureArg::Poses) => {
-            if kind != LogKind::Poses {
+            if kind != MeasureKind::Poses {
                 return Err(Error::input(
                     crate::Location::line(&table.source, 1),
                     "--measure poses needs columns rx, ry, rz besides x, y, z",
@@ -689,7 +688,7 @@ fn read_measurements(
             }
             true
         }
-        None => kind == LogKind::Poses,
+        None => kind == MeasureKind::Poses,
     };
     let (data, meta) = if as_poses {
         let (p, m) = poses_from_table(&table, robot)?;

@@ -3,8 +3,9 @@
 use super::identify::{BaseArg, MeasureArg};
 use super::simulate::parse_numbers;
 use crate::error::{Error, Result};
-use crate::identify::run::{BaseMode, MeasureKind};
+use crate::identify::run::BaseMode;
 use crate::io::{Input, Output, OutputTarget};
+use crate::measure::MeasureKind;
 use crate::plan::{self, admissible::Constraints, Config, Criterion};
 use crate::robot::Robot;
 use crate::simulate::{Region, Stream};

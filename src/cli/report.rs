@@ -2,8 +2,9 @@
 
 use super::logargs::LogArgs;
 use crate::error::{Error, Result};
-use crate::evaluate::{self, check_calibrated, read_log, BaseMode, Kind, Measured, ModelSpec};
+use crate::evaluate::{self, check_calibrated, read_log, BaseMode, Measured, ModelSpec};
 use crate::io::{Input, Output, OutputTarget};
+use crate::measure::MeasureKind;
 use crate::report::{self, identification, Document, LogSection};
 use crate::robot::Robot;
 use clap::Args;
@@ -123,7 +124,7 @@ pub fn run(a: ReportArgs) -> Result<()> {
     let mut logs = Vec::new();
     for log in &a.logs {
         let (table, kind) = read_log(&Input::from_arg(log), &nominal, &format)?;
-        if kind == Kind::Touches {
+        if kind == MeasureKind::Planes {
             return Err(Error::Usage(format!(
                 "{}: `kincal report` takes point and pose logs; evaluate touch logs with \
                  `kincal evaluate --planes`",

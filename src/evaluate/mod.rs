@@ -20,38 +20,17 @@ use crate::error::{Error, Location, Result};
 use crate::io::{csvlog::joint_names, read_table, Input, LogFormat, Table, TableSpec};
 use crate::kinematics::{register, rotation_vector, Frame};
 use crate::measure::logs::{check_joints, points_from_table, poses_from_table, LogMeta, Split};
+use crate::measure::MeasureKind;
 use crate::robot::Robot;
 use crate::units::Units;
 use nalgebra::{Matrix3, Vector3};
 use stats::{AxisStats, LengthStats, PooledStats};
 
-/// What a log holds, from its columns.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Kind {
-    /// Joints + `x, y, z`.
-    Points,
-    /// Joints + `x, y, z, rx, ry, rz`.
-    Poses,
-    /// `plane` + joints.
-    Touches,
-}
-
-impl Kind {
-    /// Name used in reports: `points`, `poses`, `touches`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Kind::Points => "points",
-            Kind::Poses => "poses",
-            Kind::Touches => "touches",
-        }
-    }
-}
-
 /// Read an evaluation log: the joint columns must match the robot; the kind is decided by the
 /// columns present (`plane` makes a touch log; otherwise `x, y, z` are required, with all of
 /// `rx, ry, rz` for a pose log).
 /// `format` says how the log is written (column map, separators, units; see `docs/logs.md`).
-pub fn read_log(input: &Input, robot: &Robot, format: &LogFormat) -> Result<(Table, Kind)> {
+pub fn read_log(input: &Input, robot: &Robot, format: &LogFormat) -> Result<(Table, MeasureKind)> {
     let mut numeric = joint_names(robot.dof());
     numeric.extend(["x", "y", "z", "rx", "ry", "rz"].map(String::from));
     let spec = TableSpec::default()
@@ -62,7 +41,7 @@ pub fn read_log(input: &Input, robot: &Robot, format: &LogFormat) -> Result<(Tab
     check_joints(&table, robot)?;
     let header = Location::line(&table.source, 1);
     let kind = if table.has("plane") {
-        Kind::Touches
+        MeasureKind::Planes
     } else {
         for c in ["x", "y", "z"] {
             if !table.has(c) {
@@ -77,8 +56,8 @@ pub fn read_log(input: &Input, robot: &Robot, format: &LogFormat) -> Result<(Tab
             }
         }
         match ["rx", "ry", "rz"].iter().filter(|c| table.has(c)).count() {
-            0 => Kind::Points,
-            3 => Kind::Poses,
+            0 => MeasureKind::Points,
+            3 => MeasureKind::Poses,
             _ => {
                 return Err(Error::input(
                     header,
@@ -359,9 +338,9 @@ pub struct Measured {
 impl Measured {
     /// The measurements of a table read by [`read_log`] (kind points or poses), converted with the
     /// nominal robot's units.
-    pub fn from_table(table: &Table, kind: Kind, robot: &Robot) -> Result<Measured> {
+    pub fn from_table(table: &Table, kind: MeasureKind, robot: &Robot) -> Result<Measured> {
         match kind {
-            Kind::Points => {
+            MeasureKind::Points => {
                 let (pts, meta) = points_from_table(table, robot)?;
                 Ok(Measured {
                     q: (0..pts.len()).map(|i| pts.joints(i).to_vec()).collect(),
@@ -370,7 +349,7 @@ impl Measured {
                     meta,
                 })
             }
-            Kind::Poses => {
+            MeasureKind::Poses => {
                 let (ps, meta) = poses_from_table(table, robot)?;
                 Ok(Measured {
                     q: (0..ps.len()).map(|i| ps.joints(i).to_vec()).collect(),
@@ -379,7 +358,7 @@ impl Measured {
                     meta,
                 })
             }
-            Kind::Touches => Err(Error::Failed(
+            MeasureKind::Planes => Err(Error::Failed(
                 "internal: a touch log is not a point log".into(),
             )),
         }
@@ -450,7 +429,7 @@ pub struct PointReport {
     /// The log's name.
     pub log: String,
     /// Points or poses.
-    pub kind: Kind,
+    pub kind: MeasureKind,
     /// Units of the nominal robot file (and so of the log and the report).
     pub units: Units,
     /// Row metadata.
@@ -479,9 +458,9 @@ pub fn evaluate_points(
         robot: nominal.name.clone(),
         log: log.to_string(),
         kind: if data.r.is_some() {
-            Kind::Poses
+            MeasureKind::Poses
         } else {
-            Kind::Points
+            MeasureKind::Points
         },
         units: nominal.units,
         meta: data.meta.clone(),

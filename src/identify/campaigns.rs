@@ -9,12 +9,13 @@
 //! measurements ([`Framed`]). The first campaign's frame stays where the registration put it,
 //! which fixes the gauge (moving every frame together is what the base parameters do).
 
-use super::run::{self, BaseMode, Config, Measurements, Outcome};
+use super::run::{self, BaseMode, Config, Outcome};
 use super::solver::{self, SolverKind};
 use super::{BlockSink, Problem};
 use crate::error::{Error, Location, Result};
 use crate::kinematics::{register, rotation_vector, Frame};
 use crate::measure::logs::LogMeta;
+use crate::measure::Measurements;
 use crate::params::ParamSet;
 use crate::robot::{ParamGroup, Robot};
 use nalgebra::Vector3;

@@ -25,11 +25,12 @@
 //! [`FittedModel`] that predicts the tool frame for joints". [`ModelFitter`] is kincal's
 //! model, the chain with or without error-model terms ([`crate::model`]).
 
-use super::run::{self, BaseMode, Config, Measurements};
+use super::run::{self, BaseMode, Config};
 use super::threads;
 use crate::error::{Error, Result};
 use crate::kinematics::{register, Chain, Frame};
 use crate::measure::logs::LogMeta;
+use crate::measure::Measurements;
 use crate::model::{ErrorModel, ModelSpec};
 use crate::params::ParamSet;
 use crate::robot::{ParamGroup, Robot};

@@ -17,10 +17,11 @@
 //! rung on every fold.
 
 use super::cv::{self, CvReport, FittedChain, Fitter, ModelFitter};
-use super::run::{Config, Measurements};
+use super::run::Config;
 use crate::error::Result;
 use crate::kinematics::Twist;
 use crate::measure::logs::LogMeta;
+use crate::measure::Measurements;
 use crate::model::{self, ModelSpec, TermSpec};
 use crate::params::ParamSet;
 use crate::robot::{JointType, Robot};

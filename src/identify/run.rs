@@ -28,7 +28,7 @@ use super::Problem;
 use crate::error::{Error, Location, Result};
 use crate::kinematics::{register, rotation_vector, Chain, Compiled, Frame};
 use crate::measure::logs::{LogMeta, Split};
-use crate::measure::{PointProblem, Points, PoseProblem, Poses};
+use crate::measure::{MeasureKind, Measurements};
 use crate::model::{ErrorModel, Kinematics, ModelProblem};
 use crate::params::ParamSet;
 use crate::robot::{ParamGroup, Robot};
@@ -37,98 +37,6 @@ use nalgebra::{DMatrix, Vector3};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use serde::Serialize;
-
-/// What a log measures.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum MeasureKind {
-    /// Tool points `x, y, z`.
-    Points,
-    /// Tool poses `x, y, z, rx, ry, rz`.
-    Poses,
-    /// Probe touches on constraint planes ([`crate::identify::touches`]).
-    Planes,
-}
-
-/// The measurements of one log, in internal units.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Measurements {
-    /// Measured tool points.
-    Points(Points),
-    /// Measured tool poses.
-    Poses(Poses),
-}
-
-impl Measurements {
-    /// The kind.
-    pub fn kind(&self) -> MeasureKind {
-        match self {
-            Measurements::Points(_) => MeasureKind::Points,
-            Measurements::Poses(_) => MeasureKind::Poses,
-        }
-    }
-    /// Number of measurements.
-    pub fn len(&self) -> usize {
-        match self {
-            Measurements::Points(p) => p.len(),
-            Measurements::Poses(p) => p.len(),
-        }
-    }
-    /// True when empty.
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-    /// Joints of measurement `i` (internal units).
-    pub fn joints(&self, i: usize) -> &[f64] {
-        match self {
-            Measurements::Points(p) => p.joints(i),
-            Measurements::Poses(p) => p.joints(i),
-        }
-    }
-    /// Measured position `i` (mm).
-    pub fn position(&self, i: usize) -> Vector3<f64> {
-        match self {
-            Measurements::Points(p) => p.p[i],
-            Measurements::Poses(p) => p.p[i],
-        }
-    }
-    /// Residual rows per measurement.
-    pub fn rows_per_measurement(&self) -> usize {
-        match self {
-            Measurements::Points(_) => 3,
-            Measurements::Poses(_) => 6,
-        }
-    }
-    /// The measurements at `idx`.
-    pub fn subset(&self, idx: &[usize]) -> Measurements {
-        match self {
-            Measurements::Points(p) => Measurements::Points(p.subset(idx)),
-            Measurements::Poses(p) => Measurements::Poses(p.subset(idx)),
-        }
-    }
-    /// The least-squares problem of these measurements for the free chain elements `params`;
-    /// `weight` is mm per rad for orientation rows.
-    pub fn problem<'a>(
-        &'a self,
-        chain: &'a Chain,
-        params: Vec<usize>,
-        weight: f64,
-    ) -> Box<dyn Problem + 'a> {
-        match self {
-            Measurements::Points(data) => Box::new(PointProblem {
-                chain,
-                params,
-                data,
-            }),
-            Measurements::Poses(data) => Box::new(PoseProblem {
-                chain,
-                params,
-                data,
-                weight,
-            }),
-        }
-    }
-}
 
 /// How the measurement (world) frame is handled.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
@@ -1230,11 +1138,7 @@ pub fn summary(r: &Report, robot: &Robot) -> String {
     let dl = robot.units.decimals(Quantity::Length, 6);
     let da = robot.units.decimals(Quantity::Angle, 6);
     let mut s = String::new();
-    let kind = match r.measure {
-        MeasureKind::Points => "points",
-        MeasureKind::Poses => "poses",
-        MeasureKind::Planes => "touches",
-    };
+    let kind = r.measure.name();
     s.push_str(&format!(
         "identify {}: {} {kind} for training{}, solver {}, base {}\n",
         r.robot,

@@ -3,9 +3,9 @@
 //! registered at every evaluation (Khanesar et al. eq. 8-11), the optional Levenberg-Marquardt
 //! polish. Progress goes to the configuration's [`crate::solve::solver::Observer`].
 
-use super::run::Measurements;
 use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Frame};
+use crate::measure::Measurements;
 use crate::measure::RegisteredPoints;
 use crate::params::ParamSet;
 use crate::solve::metaheuristic::{
@@ -116,7 +116,7 @@ pub fn identify_search(
     kind: solve::solver::SolverKind,
     chain0: &crate::kinematics::Chain,
     set: &crate::params::ParamSet,
-    train: &super::run::Measurements,
+    train: &Measurements,
     problem: &dyn Problem,
     opts: &solve::solver::SolverOptions,
     units: crate::units::Units,
@@ -131,7 +131,7 @@ pub fn identify_search(
         .filter(|&i| set.params[i].group == ParamGroup::Base)
         .collect();
     let points = match train {
-        super::run::Measurements::Points(p) if base_pos.len() == 6 => Some(p),
+        Measurements::Points(p) if base_pos.len() == 6 => Some(p),
         _ => None,
     };
     let searched: Vec<usize> = match points {

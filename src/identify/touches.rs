@@ -15,13 +15,14 @@
 //!    and the held-out touches.
 
 use super::report::{Correlation, Fit, ParameterEstimate, Report, SplitRecord, TestFit};
-use super::run::{self, BaseMode, MeasureKind, Outcome};
+use super::run::{self, BaseMode, Outcome};
 use crate::error::{Error, Location, Result};
 use crate::kinematics::Chain;
 use crate::measure::planes::linear::{self as planes_linear, PlanesLinearOptions};
 use crate::measure::planes::observe::{self, GaugeKind};
 use crate::measure::planes::problem::{NormalSpec, OffsetSpec, PlaneModel, PlaneProblem};
 use crate::measure::planes::{check_touches, Planes, Touches};
+use crate::measure::MeasureKind;
 use crate::params::ParamSet;
 use crate::robot::Robot;
 use crate::solve::lm::{self, inverse_normal, LmOptions};

@@ -1,7 +1,7 @@
 //! Reading point and pose logs (SPEC.md "Logs"): joints `q1..qN` plus `x, y, z` (and `rx, ry, rz`
 //! for poses), with the optional `id`, `set` and `region` columns kept for reports.
 
-use super::{Points, Poses};
+use super::{MeasureKind, Points, Poses};
 use crate::error::{Error, Location, Result};
 use crate::io::{csvlog::joint_names, read_table, Input, LogFormat, Table, TableSpec};
 use crate::kinematics::rpy_matrix;
@@ -139,15 +139,6 @@ impl LogMeta {
     }
 }
 
-/// The kind of measurement a log holds, from its columns.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum LogKind {
-    /// `x, y, z`.
-    Points,
-    /// `x, y, z, rx, ry, rz`.
-    Poses,
-}
-
 fn spec(robot: &Robot, pose: bool) -> TableSpec {
     let mut req = joint_names(robot.dof());
     req.extend(["x", "y", "z"].map(String::from));
@@ -201,7 +192,7 @@ pub fn meta(table: &Table) -> Result<LogMeta> {
 }
 
 /// Read a whole log as a table with the columns a point or pose log may have.
-pub fn read_log_table(input: &Input, robot: &Robot) -> Result<(Table, LogKind)> {
+pub fn read_log_table(input: &Input, robot: &Robot) -> Result<(Table, MeasureKind)> {
     read_log_table_with(input, robot, &LogFormat::default())
 }
 
@@ -210,7 +201,7 @@ pub fn read_log_table_with(
     input: &Input,
     robot: &Robot,
     format: &LogFormat,
-) -> Result<(Table, LogKind)> {
+) -> Result<(Table, MeasureKind)> {
     // Read with the optional orientation columns, then decide.
     let mut s = spec(robot, false).with_format(format, robot);
     s.optional = ["rx", "ry", "rz"].map(String::from).to_vec();
@@ -233,8 +224,8 @@ pub fn read_log_table_with(
         .filter(|c| table.get(c).is_some())
         .count();
     let kind = match has_rot {
-        0 => LogKind::Points,
-        3 => LogKind::Poses,
+        0 => MeasureKind::Points,
+        3 => MeasureKind::Poses,
         _ => {
             return Err(Error::input(
                 Location::line(&table.source, 1),
@@ -317,7 +308,7 @@ pub fn read_poses_with(
     format: &LogFormat,
 ) -> Result<(Poses, LogMeta)> {
     let (table, kind) = read_log_table_with(input, robot, format)?;
-    if kind != LogKind::Poses {
+    if kind != MeasureKind::Poses {
         return Err(Error::input(
             Location::line(&table.source, 1),
             "expected a pose log with columns rx, ry, rz besides x, y, z",

@@ -5,6 +5,7 @@
 //! commands (`identify`, `evaluate`, ...) and the problem definition and solvers of
 //! [`crate::solve`]; it imports nothing from above.
 
+pub mod dataset;
 pub mod logs;
 pub mod planes;
 pub mod plausibility;
@@ -13,6 +14,7 @@ pub mod poses;
 pub mod registered;
 pub mod tool;
 
+pub use dataset::{MeasureKind, Measurements};
 pub use planes::{Planes, Touches};
 pub use points::{PointProblem, Points};
 pub use poses::{PoseProblem, Poses};

@@ -584,7 +584,7 @@ impl ErrorModel {
     pub fn for_data(
         robot: &Robot,
         spec: &ModelSpec,
-        train: &crate::identify::run::Measurements,
+        train: &crate::measure::Measurements,
     ) -> Result<ErrorModel> {
         let ranges = joint_ranges(robot.dof(), train.len(), |i| train.joints(i).to_vec());
         let ranges = record::internal_ranges(robot, &record::file_ranges(robot, &ranges));

@@ -4,9 +4,9 @@
 //! `min |r|^2 + sum_k (w c_k)^2`).
 
 use super::{apply, ErrorModel};
-use crate::identify::run::Measurements;
 use crate::identify::{BlockSink, Problem};
 use crate::kinematics::{rotation_vector, Chain, Twist};
+use crate::measure::Measurements;
 use crate::params::ParamSet;
 use crate::robot::ParamGroup;
 use std::ops::Range;

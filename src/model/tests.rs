@@ -2,8 +2,8 @@
 //! from simulated measurements.
 
 use super::*;
-use crate::identify::run::Measurements;
 use crate::identify::{identifiability, lm, Problem};
+use crate::measure::Measurements;
 use crate::measure::{Points, Poses};
 use crate::params::ParamSet;
 use rand::{Rng, SeedableRng};

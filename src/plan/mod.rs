@@ -25,7 +25,8 @@ pub use file::{csv, read_configurations, Configurations};
 
 use crate::error::{Error, Result};
 use crate::identify::identifiability::{self, Observability, Unidentifiable};
-use crate::identify::run::{BaseMode, MeasureKind, Measurements};
+use crate::identify::run::BaseMode;
+use crate::measure::{MeasureKind, Measurements};
 use crate::measure::{Points, Poses};
 use crate::params::ParamSet;
 use crate::robot::{ParamGroup, Robot};

@@ -2,7 +2,7 @@
 //! UR5 configurations, a truth robot with geometric errors and error-model terms, and the CSV
 //! helpers that compare what `kincal fk` writes.
 
-use kincal::identify::run::Measurements;
+use kincal::measure::Measurements;
 use kincal::measure::Points;
 use kincal::model::{record, ErrorModel, ModelSpec};
 use kincal::robot::Robot;

@@ -1,0 +1,114 @@
+//! The measurement kind as a value: [`MeasureKind`] names what a log measures, and
+//! [`Measurements`] holds a point or pose log's data and gives its least-squares problem. The
+//! identify, evaluate and plan runs, the error-model problem and the log readers all take the
+//! kind from here.
+
+use super::{PointProblem, Points, PoseProblem, Poses};
+use crate::kinematics::Chain;
+use crate::solve::Problem;
+use nalgebra::Vector3;
+use serde::Serialize;
+
+/// What a log measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MeasureKind {
+    /// Tool points `x, y, z`.
+    Points,
+    /// Tool poses `x, y, z, rx, ry, rz`.
+    Poses,
+    /// Probe touches on constraint planes ([`crate::measure::planes`]).
+    Planes,
+}
+
+impl MeasureKind {
+    /// The word for its measurements in summaries and evaluation reports: `points`, `poses`,
+    /// `touches`.
+    pub fn name(self) -> &'static str {
+        match self {
+            MeasureKind::Points => "points",
+            MeasureKind::Poses => "poses",
+            MeasureKind::Planes => "touches",
+        }
+    }
+}
+
+/// The measurements of one point or pose log, in internal units.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Measurements {
+    /// Measured tool points.
+    Points(Points),
+    /// Measured tool poses.
+    Poses(Poses),
+}
+
+impl Measurements {
+    /// The kind.
+    pub fn kind(&self) -> MeasureKind {
+        match self {
+            Measurements::Points(_) => MeasureKind::Points,
+            Measurements::Poses(_) => MeasureKind::Poses,
+        }
+    }
+    /// Number of measurements.
+    pub fn len(&self) -> usize {
+        match self {
+            Measurements::Points(p) => p.len(),
+            Measurements::Poses(p) => p.len(),
+        }
+    }
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Joints of measurement `i` (internal units).
+    pub fn joints(&self, i: usize) -> &[f64] {
+        match self {
+            Measurements::Points(p) => p.joints(i),
+            Measurements::Poses(p) => p.joints(i),
+        }
+    }
+    /// Measured position `i` (mm).
+    pub fn position(&self, i: usize) -> Vector3<f64> {
+        match self {
+            Measurements::Points(p) => p.p[i],
+            Measurements::Poses(p) => p.p[i],
+        }
+    }
+    /// Residual rows per measurement.
+    pub fn rows_per_measurement(&self) -> usize {
+        match self {
+            Measurements::Points(_) => 3,
+            Measurements::Poses(_) => 6,
+        }
+    }
+    /// The measurements at `idx`.
+    pub fn subset(&self, idx: &[usize]) -> Measurements {
+        match self {
+            Measurements::Points(p) => Measurements::Points(p.subset(idx)),
+            Measurements::Poses(p) => Measurements::Poses(p.subset(idx)),
+        }
+    }
+    /// The least-squares problem of these measurements for the free chain elements `params`;
+    /// `weight` is mm per rad for orientation rows.
+    pub fn problem<'a>(
+        &'a self,
+        chain: &'a Chain,
+        params: Vec<usize>,
+        weight: f64,
+    ) -> Box<dyn Problem + 'a> {
+        match self {
+            Measurements::Points(data) => Box::new(PointProblem {
+                chain,
+                params,
+                data,
+            }),
+            Measurements::Poses(data) => Box::new(PoseProblem {
+                chain,
+                params,
+                data,
+                weight,
+            }),
+        }
+    }
+}
