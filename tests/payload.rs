@@ -8,7 +8,7 @@ mod common;
 
 use common::model_truth::*;
 use common::*;
-use kincal::identify::run::Measurements;
+use kincal::measure::dataset::Measurements;
 use kincal::measure::Points;
 use kincal::model::{record, ErrorModel, ModelSpec};
 use kincal::robot::Robot;
