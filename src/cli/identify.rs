@@ -11,7 +11,7 @@ use crate::identify::solver::{Observer, SharedObserver, SolverKind};
 use crate::identify::touches::{identify_planes, PlanesConfig};
 use crate::io::{Input, Output, OutputTarget};
 use crate::measure::logs::{
-    points_from_table, poses_from_table, read_log_table_with, LogKind, LogMeta,
+    points_taking_text, poses_taking_text, read_log_table_with, LogKind, LogMeta,
 };
 use crate::measure::planes::{read_touches_with, Planes};
 use crate::measure::plausibility;
@@ -653,6 +653,10 @@ fn read_logs(
             fixed_base,
         )?);
     }
+    if parts.len() == 1 {
+        // One log: its rows as read (no copy of a million measurements and their ids).
+        return Ok(parts.pop().expect("one log"));
+    }
     let metas: Vec<LogMeta> = parts.iter().map(|p| p.1.clone()).collect();
     let meta = LogMeta::concat(&metas)?;
     let all: Vec<Measurements> = parts.into_iter().map(|p| p.0).collect();
@@ -677,7 +681,7 @@ fn read_measurements(
     format: &crate::io::LogFormat,
     fixed_base: bool,
 ) -> Result<(Measurements, LogMeta)> {
-    let (table, kind) = read_log_table_with(input, robot, format)?;
+    let (mut table, kind) = read_log_table_with(input, robot, format)?;
     let as_poses = match a.measure {
         Some(MeasureArg::Points) => false,
         Some(MeasureArg::Poses) => {
@@ -691,22 +695,31 @@ fn read_measurements(
         }
         None => kind == LogKind::Poses,
     };
+    // The text columns move into the metadata (only numbers and lines are read below).
     let (data, meta) = if as_poses {
-        let (p, m) = poses_from_table(&table, robot)?;
+        let (p, m) = poses_taking_text(&mut table, robot)?;
         (Measurements::Poses(p), m)
     } else {
-        let (p, m) = points_from_table(&table, robot)?;
+        let (p, m) = points_taking_text(&mut table, robot)?;
         (Measurements::Points(p), m)
     };
     let reach = robot.reach();
     plausibility::check_range(&table, robot, reach)?;
-    let n = data.len();
-    let sample = plausibility::sample_of(
-        &table,
-        (0..n).map(|i| data.joints(i)).collect(),
-        (0..n).map(|i| data.position(i)).collect(),
-        as_poses,
-    );
+    // check_units reads the evenly spaced sample_blocks(n, SAMPLE_ROWS) rows only: hand it
+    // just those (the same rows, so the same verdict) instead of a reference to every row.
+    let idx = crate::solve::sample_blocks(data.len(), plausibility::SAMPLE_ROWS);
+    let rot: Option<Vec<Vec<f64>>> = ["rx", "ry", "rz"]
+        .iter()
+        .map(|c| table.get(c).map(|v| idx.iter().map(|&i| v[i]).collect()))
+        .collect();
+    let sample = plausibility::Sample {
+        joints: idx.iter().map(|&i| data.joints(i)).collect(),
+        points: idx.iter().map(|&i| data.position(i)).collect(),
+        rot: match (&rot, as_poses) {
+            (Some(r), true) => Some([&r[0][..], &r[1][..], &r[2][..]]),
+            _ => None,
+        },
+    };
     plausibility::check_units(robot, &sample, format, &table.source, fixed_base)?;
     Ok((data, meta))
 }

@@ -911,12 +911,24 @@ pub fn identify(
         _ => status,
     };
     let outlier_list = result.outliers.clone();
+    // The outliers' rows only (not a copy of every training row's line and id).
+    let outlier_meta = meta.subset(
+        &outlier_list
+            .iter()
+            .map(|o| train_idx[o.block])
+            .collect::<Vec<_>>(),
+    );
+    let renumbered: Vec<robust::Outlier> = outlier_list
+        .iter()
+        .enumerate()
+        .map(|(k, o)| robust::Outlier { block: k, ..*o })
+        .collect();
     let outliers = OutlierReport::new(
         &cfg.robust,
         result.robust,
-        &outlier_list,
-        &meta.subset(&train_idx).lines,
-        meta.subset(&train_idx).ids.as_deref(),
+        &renumbered,
+        &outlier_meta.lines,
+        outlier_meta.ids.as_deref(),
         |v| u.len_out(v),
     );
     if let Some(w) = outliers.warning(&meta.source, u.length.name()) {

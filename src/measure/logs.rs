@@ -271,6 +271,43 @@ pub fn points_from_table(table: &Table, robot: &Robot) -> Result<(Points, LogMet
     Ok((pts, meta(table)?))
 }
 
+/// [`points_from_table`] for a table whose `id`, `region` and `campaign` columns are not needed
+/// afterwards: they are moved into the [`LogMeta`] instead of copied (a million ids are about
+/// 50 MB), and are gone from `table`.
+pub fn points_taking_text(table: &mut Table, robot: &Robot) -> Result<(Points, LogMeta)> {
+    let moved = take_plain_text(table);
+    let (pts, mut meta) = points_from_table(table, robot)?;
+    give_plain_text(&mut meta, moved);
+    Ok((pts, meta))
+}
+
+/// [`poses_from_table`], moving the text columns as [`points_taking_text`] does.
+pub fn poses_taking_text(table: &mut Table, robot: &Robot) -> Result<(Poses, LogMeta)> {
+    let moved = take_plain_text(table);
+    let (poses, mut meta) = poses_from_table(table, robot)?;
+    give_plain_text(&mut meta, moved);
+    Ok((poses, meta))
+}
+
+/// The text columns [`meta`] copies as they are (the `set` column is parsed, so it stays).
+fn take_plain_text(table: &mut Table) -> Vec<(String, Vec<String>)> {
+    ["id", "region", "campaign"]
+        .iter()
+        .filter_map(|c| table.text.remove_entry(*c))
+        .collect()
+}
+
+/// Put the columns of [`take_plain_text`] where [`meta`] would have copied them.
+fn give_plain_text(meta: &mut LogMeta, moved: Vec<(String, Vec<String>)>) {
+    for (c, v) in moved {
+        match c.as_str() {
+            "id" => meta.ids = Some(v),
+            "region" => meta.regions = Some(v),
+            _ => meta.campaigns = Some(v),
+        }
+    }
+}
+
 /// The poses of a table read by [`read_log_table`].
 pub fn poses_from_table(table: &Table, robot: &Robot) -> Result<(Poses, LogMeta)> {
     let (pts, meta) = points_from_table(table, robot)?;
