@@ -363,6 +363,35 @@ impl Compensator {
         &self.q
     }
 
+    /// A copy of this engine for rows that come `skip` rows after the next one, where every row
+    /// from the next on gives its start joints (so none depends on the rows before it): the two
+    /// can compensate their rows at the same time, and [`Compensator::join`] then takes the
+    /// copy's state back as if one engine had done every row in order.
+    pub fn fork(&self, skip: usize) -> Compensator {
+        let mut later = self.clone();
+        later.rows += skip;
+        later.prev = None;
+        later.outside.clear();
+        later
+    }
+
+    /// Take back the state of a [`Compensator::fork`] copy once this engine has done the rows
+    /// before the copy's: the row count, the last row's joints, the last reached configuration and the range
+    /// counts.
+    pub fn join(&mut self, later: Compensator) {
+        self.rows = later.rows;
+        self.q = later.q;
+        if later.prev.is_some() {
+            self.prev = later.prev;
+        }
+        for (j, (count, first, range)) in later.outside {
+            self.outside
+                .entry(j)
+                .and_modify(|e| e.0 += count)
+                .or_insert((count, first, range));
+        }
+    }
+
     /// Forget the configuration carried from previous rows.
     pub fn reset(&mut self) {
         self.prev = None;

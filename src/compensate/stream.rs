@@ -522,9 +522,17 @@ impl<R: Read> TargetReader<R> {
         self.kind
     }
 
-    /// Compensate every row in order, writing each result to `out` as soon as it is computed.
-    /// Stops at the first bad row with an error naming its line and column. `robot` is the one
-    /// the reader was opened for.
+    /// Compensate every row in order and write the results to `out` in order. Stops at the
+    /// first bad row with an error naming its line and column, after writing the rows before
+    /// it. `robot` is the one the reader was opened for.
+    ///
+    /// Rows go through in blocks of [`BLOCK`]: on two or more cores one thread reads and parses
+    /// the next block and formats the previous one while another compensates the current one
+    /// (rows without start joints start from the previous row's answer, so their inverse
+    /// kinematics stays in row order); a block whose every row gives its start joints is
+    /// independent of the rows before it and is compensated in two halves on two threads
+    /// ([`Compensator::fork`]). Each row's computation is the same on any number of cores, so
+    /// the output bytes are too.
     pub fn run(
         &mut self,
         robot: &Robot,
@@ -536,37 +544,114 @@ impl<R: Read> TargetReader<R> {
             path: out_name.to_string(),
             source: e,
         };
-        let n = self.joint_scale.len();
         let mut w = RowWriter::new(comp.method(), robot, self.id.is_some());
         w.header(out).map_err(io_err)?;
+        let (kind, n) = (self.kind, self.joint_scale.len());
+        let threads = crate::solve::threads();
         let mut rec = csv::ByteRecord::new();
+        let mut write = |w: &mut RowWriter, b: &Block, d: &Done| -> Result<()> {
+            for i in 0..b.lno.len() {
+                let q = &d.joints[i * n..(i + 1) * n];
+                w.row(out, b.lno[i], b.id(i), &d.outcomes[i], q)
+                    .map_err(io_err)?;
+            }
+            Ok(())
+        };
+        if threads < 2 {
+            loop {
+                let mut b = self.read_block(&mut rec);
+                let d = compensate_block(comp, &b, kind, n, false);
+                write(&mut w, &b, &d)?;
+                if let Some(e) = b.end.take() {
+                    return Err(e);
+                }
+                if b.last {
+                    return Ok(w.summary);
+                }
+            }
+        }
+        std::thread::scope(|s| {
+            let (to_worker, blocks) = std::sync::mpsc::sync_channel::<Block>(1);
+            let (to_main, done) = std::sync::mpsc::sync_channel::<(Block, Done)>(1);
+            s.spawn(move || {
+                for b in blocks {
+                    let d = compensate_block(comp, &b, kind, n, true);
+                    if to_main.send((b, d)).is_err() {
+                        break;
+                    }
+                }
+            });
+            // Two blocks in flight: the worker compensates one while this thread reads the
+            // next and then writes the one before.
+            let mut in_flight = 0;
+            let mut read_all = false;
+            loop {
+                while in_flight < 2 && !read_all {
+                    let b = self.read_block(&mut rec);
+                    read_all = b.last;
+                    if to_worker.send(b).is_err() {
+                        unreachable!("the worker runs until this thread stops sending");
+                    }
+                    in_flight += 1;
+                }
+                if in_flight == 0 {
+                    return Ok(w.summary);
+                }
+                let Ok((mut b, d)) = done.recv() else {
+                    unreachable!("the worker answers every block it receives");
+                };
+                in_flight -= 1;
+                write(&mut w, &b, &d)?;
+                if let Some(e) = b.end.take() {
+                    return Err(e);
+                }
+            }
+        })
+    }
+
+    /// Up to [`BLOCK`] rows parsed; stops early at the end of the input or at the first bad
+    /// row, whose error it keeps.
+    fn read_block(&mut self, rec: &mut csv::ByteRecord) -> Block {
+        let n = self.joint_scale.len();
+        let mut b = Block::default();
+        let width = self.rdr.byte_headers().map(|h| h.len()).unwrap_or(0);
         let mut pose = [0.0; 6];
         let mut q = vec![0.0; n];
-        let width = self.rdr.byte_headers().map(|h| h.len()).unwrap_or(0);
-        loop {
-            match self.rdr.read_byte_record(&mut rec) {
-                Ok(false) => break,
+        while b.lno.len() < BLOCK {
+            match self.rdr.read_byte_record(rec) {
+                Ok(false) => {
+                    b.last = true;
+                    return b;
+                }
                 Ok(true) => {}
-                Err(e) => return Err(csv_error(&e, &self.source)),
+                Err(e) => return b.stop(csv_error(&e, &self.source)),
             }
             let lno = rec.position().map_or(0, |p| p.line());
             if rec.len() == 1 && rec.get(0) == Some(b"") {
                 continue;
             }
             if rec.len() != width {
-                return Err(Error::FieldCount {
+                return b.stop(Error::FieldCount {
                     location: Location::line(&self.source, lno),
                     expected: width,
                     found: rec.len(),
                 });
             }
-            let goal = self.parse_row(&rec, lno, &mut pose, &mut q)?;
-            let o = comp.compensate(goal);
-            let id = self.id.map(|i| String::from_utf8_lossy(&rec[i]));
-            w.row(out, lno, id.as_deref(), &o, comp.joints())
-                .map_err(io_err)?;
+            let (target, has_q) = match self.parse_row(rec, lno, &mut pose, &mut q) {
+                Ok(Goal::Pose { target, start }) => (target, start.is_some()),
+                Ok(Goal::Program(_)) => (Frame::identity(), true),
+                Err(e) => return b.stop(e),
+            };
+            b.lno.push(lno);
+            b.target.push(target);
+            b.has_q.push(has_q);
+            b.q.extend_from_slice(&q);
+            if let Some(i) = self.id {
+                b.ids.push_str(&String::from_utf8_lossy(&rec[i]));
+                b.id_end.push(b.ids.len());
+            }
         }
-        Ok(w.summary)
+        b
     }
 
     fn number(&self, rec: &csv::ByteRecord, i: usize, col: &str, line: u64) -> Result<f64> {
@@ -654,6 +739,103 @@ impl<R: Read> TargetReader<R> {
     }
 }
 
+/// Rows per block of [`TargetReader::run`]: enough that handing a block between threads costs
+/// little next to compensating it, few enough that memory stays constant and a slow pipe's rows
+/// come out soon.
+pub const BLOCK: usize = 512;
+
+/// A block of parsed rows (internal units).
+#[derive(Default)]
+struct Block {
+    lno: Vec<u64>,
+    /// Each row's target pose (unused for a joint program).
+    target: Vec<Frame>,
+    /// Whether the row gives its joints (start guesses, or the program's joints).
+    has_q: Vec<bool>,
+    /// The joints, `n` per row (left over from an earlier row where not given).
+    q: Vec<f64>,
+    /// The ids one after the other, and where each ends.
+    ids: String,
+    id_end: Vec<usize>,
+    /// The error of the bad row that ended the block.
+    end: Option<Error>,
+    /// Whether the input ends with this block.
+    last: bool,
+}
+
+impl Block {
+    fn stop(mut self, e: Error) -> Block {
+        self.end = Some(e);
+        self.last = true;
+        self
+    }
+
+    fn id(&self, i: usize) -> Option<&str> {
+        if self.id_end.is_empty() {
+            return None;
+        }
+        let from = if i == 0 { 0 } else { self.id_end[i - 1] };
+        Some(&self.ids[from..self.id_end[i]])
+    }
+}
+
+/// A block's results: the outcome and the joints ([`Compensator::joints`]) of every row.
+struct Done {
+    outcomes: Vec<Outcome>,
+    joints: Vec<f64>,
+}
+
+/// Rows of a block with fewer than this many are not split between threads.
+const SPLIT_MIN: usize = 64;
+
+/// Compensate rows `range` of block `b` in order.
+fn compensate_rows(
+    comp: &mut Compensator,
+    b: &Block,
+    kind: Kind,
+    n: usize,
+    range: std::ops::Range<usize>,
+) -> Done {
+    let mut d = Done {
+        outcomes: Vec::with_capacity(range.len()),
+        joints: Vec::with_capacity(range.len() * n),
+    };
+    for i in range {
+        let q = &b.q[i * n..(i + 1) * n];
+        let goal = if kind == Kind::Program {
+            Goal::Program(q)
+        } else {
+            Goal::Pose {
+                target: b.target[i],
+                start: b.has_q[i].then_some(q),
+            }
+        };
+        d.outcomes.push(comp.compensate(goal));
+        d.joints.extend_from_slice(comp.joints());
+    }
+    d
+}
+
+/// Compensate block `b` in order. With `split`, a block whose every row gives its start joints
+/// is done in two halves on two threads: such rows do not depend on the rows before them.
+fn compensate_block(comp: &mut Compensator, b: &Block, kind: Kind, n: usize, split: bool) -> Done {
+    let len = b.lno.len();
+    if !split || len < SPLIT_MIN || !b.has_q.iter().all(|h| *h) {
+        return compensate_rows(comp, b, kind, n, 0..len);
+    }
+    let mid = len / 2;
+    let mut later = comp.fork(mid);
+    let (mut first, second) = std::thread::scope(|s| {
+        let h = s.spawn(|| compensate_rows(&mut later, b, kind, n, mid..len));
+        let first = compensate_rows(comp, b, kind, n, 0..mid);
+        (first, h.join().expect("compensation does not panic"))
+    });
+    comp.join(later);
+    first.outcomes.extend(second.outcomes);
+    first.joints.extend(second.joints);
+    first
+}
+
 /// A text field for CSV, quoted when it must be.
 fn push_field(out: &mut String, s: &str) {
     if s.contains([',', '"', '\n', '\r']) || s.starts_with(' ') || s.ends_with(' ') {
@@ -666,35 +848,7 @@ fn push_field(out: &mut String, s: &str) {
 }
 
 /// Append a number exactly as [`crate::io::fmt_num`] prints it, without allocating in the
-/// common case.
+/// common case ([`crate::simulate::csv::write_num`], which gives the proof).
 pub fn push_num(out: &mut String, v: f64) {
-    use std::fmt::Write;
-    if v == 0.0 || !v.is_finite() {
-        if v.is_finite() {
-            out.push('0');
-        } else {
-            let _ = write!(out, "{v}");
-        }
-        return;
-    }
-    let digits = crate::io::SIGNIFICANT_DIGITS;
-    let exp = v.abs().log10().floor() as i32;
-    let start = out.len();
-    if !(-6..15).contains(&exp) {
-        out.push_str(&crate::io::fmt_num(v));
-        return;
-    }
-    let decimals = (digits - 1 - exp).max(0) as usize;
-    let _ = write!(out, "{v:.decimals$}");
-    if out[start..].contains('.') {
-        let trimmed = out[start..]
-            .trim_end_matches('0')
-            .trim_end_matches('.')
-            .len();
-        out.truncate(start + trimmed);
-    }
-    if &out[start..] == "-0" {
-        out.truncate(start);
-        out.push('0');
-    }
+    crate::simulate::csv::write_num(out, v);
 }

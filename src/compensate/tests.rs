@@ -535,3 +535,98 @@ fn a_redundant_arm_without_start_joints_stays_within_its_limits() {
     }
     assert_eq!(ok, qs.len());
 }
+
+/// The IRB 2000 of tests/data and its nominal robot; a 1,300-row path of poses (three blocks of
+/// the stream), with start joints when `joints` (then each block is split between threads; without
+/// them every row is tracked from the one before), and row `bad` (1-based data row) broken when
+/// given.
+fn block_case(joints: bool, bad: Option<usize>) -> (Robot, Robot, String) {
+    let dir = env!("CARGO_MANIFEST_DIR");
+    let cal = Robot::from_file(std::path::Path::new(&format!(
+        "{dir}/tests/data/compensate_irb2000_calibrated.toml"
+    )))
+    .unwrap();
+    let nom = load("irb2000");
+    let chain = cal.chain();
+    let mut s = String::from("id,x,y,z,rx,ry,rz");
+    s.push_str(if joints { ",q1,q2,q3,q4,q5,q6\n" } else { "\n" });
+    for i in 0..1300 {
+        let t = i as f64 / 1300.0 * std::f64::consts::TAU * 3.0;
+        let q = [
+            0.6 * t.sin(),
+            0.3 + 0.2 * (1.3 * t).cos(),
+            -0.2 + 0.3 * (0.7 * t).sin(),
+            0.5 * (0.9 * t).cos(),
+            0.7 + 0.3 * (1.1 * t).sin(),
+            0.8 * (0.5 * t).cos(),
+        ];
+        let p = chain.fk(&q).to_pose();
+        s.push_str(&format!("p{i}"));
+        for (k, v) in p.iter().enumerate() {
+            let v = if k < 3 {
+                cal.units.len_out(*v)
+            } else {
+                cal.units.ang_out(*v)
+            };
+            s.push(',');
+            s.push_str(&crate::io::fmt_num(v));
+        }
+        for v in cal.joints_out(&q).into_iter().filter(|_| joints) {
+            s.push(',');
+            s.push_str(&crate::io::fmt_num((v * 10.0).round() / 10.0));
+        }
+        if bad == Some(i + 1) {
+            s.push('x');
+        }
+        s.push('\n');
+    }
+    (cal, nom, s)
+}
+
+#[test]
+fn the_stream_in_blocks_on_two_threads_writes_what_row_by_row_compensation_writes() {
+    for (joints, method) in [
+        (true, Method::Joint),
+        (false, Method::Joint),
+        (true, Method::Pose(Redefinition::Exact)),
+        (false, Method::Pose(Redefinition::Exact)),
+    ] {
+        let (cal, nom, text) = block_case(joints, None);
+        let mut comp = Compensator::new(&cal, &nom, method, None);
+        let mut reader = stream::TargetReader::new(text.as_bytes(), "t.csv", &cal).unwrap();
+        let mut blocks = Vec::new();
+        let summary = reader.run(&cal, &mut comp, &mut blocks, "out").unwrap();
+        // The reference: one row at a time on this thread (the table path).
+        let table =
+            crate::io::csvlog::parse_table(&text, "t.csv", &stream::table_spec(&cal)).unwrap();
+        let mut one = Compensator::new(&cal, &nom, method, None);
+        let mut rows = Vec::new();
+        let expected = stream::run_table(&table, &cal, &mut one, None, &mut rows, "out").unwrap();
+        assert_eq!(summary.rows, 1300);
+        assert_eq!(summary, expected, "{method:?}");
+        assert_eq!(
+            String::from_utf8(blocks).unwrap(),
+            String::from_utf8(rows).unwrap(),
+            "{method:?}"
+        );
+        assert_eq!(comp.joints(), one.joints());
+    }
+}
+
+#[test]
+fn a_bad_row_in_a_later_block_stops_the_stream_after_the_rows_before_it() {
+    let (cal, nom, text) = block_case(true, Some(1100));
+    let mut comp = Compensator::new(&cal, &nom, Method::Joint, None);
+    let mut reader = stream::TargetReader::new(text.as_bytes(), "t.csv", &cal).unwrap();
+    let mut out = Vec::new();
+    let err = reader.run(&cal, &mut comp, &mut out, "out").unwrap_err();
+    assert!(err.to_string().contains("t.csv:1101"), "{err}");
+    assert!(err.to_string().contains("q6"), "{err}");
+    // The rows before the bad one, as a stream of those rows alone writes them.
+    let good: String = text.lines().take(1100).map(|l| format!("{l}\n")).collect();
+    let mut comp = Compensator::new(&cal, &nom, Method::Joint, None);
+    let mut reader = stream::TargetReader::new(good.as_bytes(), "t.csv", &cal).unwrap();
+    let mut expected = Vec::new();
+    reader.run(&cal, &mut comp, &mut expected, "out").unwrap();
+    assert_eq!(out, expected);
+}
