@@ -2,8 +2,12 @@
 //! generations, F = 0.55) on their problem: the UR5's six parameters d1, a2, a3, d4, d5, d6 from
 //! 146 tracker points (10 um noise), cost eq. 11 after the registration of eq. 8. That is 45,150
 //! cost evaluations; target under 1 s on the 2-core machine.
+//!
+//! `cargo bench --bench de` prints the median wall and CPU time of one run over 11 samples and
+//! the wall time's ratio to the 1 s target.
 
-use criterion::{criterion_group, criterion_main, Criterion};
+mod common;
+
 use kincal::identify::de::De;
 use kincal::kinematics::Frame;
 use kincal::measure::Points;
@@ -15,7 +19,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-fn bench(c: &mut Criterion) {
+fn main() {
     let robot = Robot::from_file(std::path::Path::new("robots/ur5.toml")).unwrap();
     let (chain, params) = robot.compile();
     let which: Vec<usize> = ["d1", "a2", "a3", "d4", "d5", "d6"]
@@ -40,13 +44,11 @@ fn bench(c: &mut Criterion) {
     let cost = MeanBlockNorm { problem: &prob };
     let bounds = Bounds::around(&[0.0; 6], &[1.0; 6], &[]).unwrap();
     let de = De::default();
-    let mut g = c.benchmark_group("de");
-    g.sample_size(10);
-    g.bench_function("khanesar_146_points_45k_evaluations", |b| {
-        b.iter(|| run_in_unit_cube(&de, &cost, &bounds, 1, &mut |_, _| {}))
+    let (wall, cpu) = common::median(11, || {
+        std::hint::black_box(run_in_unit_cube(&de, &cost, &bounds, 1, &mut |_, _| {}));
     });
-    g.finish();
+    println!(
+        "khanesar_146_points_45k_evaluations: {wall:.3} s wall, {cpu:.3} s CPU, {:.2} of the 1 s target",
+        wall / 1.0
+    );
 }
-
-criterion_group!(benches, bench);
-criterion_main!(benches);

@@ -1,7 +1,13 @@
 //! `evaluate` on large point logs: per-row errors with base registration, the statistics of every
-//! breakdown (JSON), and the SVG plot.
+//! breakdown (JSON), and the SVG plot, on 1,000 and 100,000 points (the library alone; the
+//! command as a user runs it, CSV in and report out, is in `benches/io.rs`).
+//!
+//! `cargo bench --bench evaluate` (or `-- errors` for the matching ones) prints each one's median
+//! wall and CPU time (process, all threads) and the CPU time's ratio to a physical reference
+//! measured in the same run: one pass of the forward kinematics over the same points.
 
-use criterion::{criterion_group, criterion_main, Criterion};
+mod common;
+
 use kincal::evaluate::{self, plot, report, BaseMode, Evaluation, Measured, ModelSpec};
 use kincal::kinematics::Frame;
 use kincal::measure::logs::{LogMeta, Split};
@@ -49,12 +55,15 @@ fn data(robot: &Robot, n: usize) -> Measured {
     }
 }
 
-fn bench(c: &mut Criterion) {
+fn main() {
     let robot = Robot::from_file(Path::new("robots/ur5.toml")).unwrap();
     let cal = robot.with_errors([("a2", 0.1), ("d4", -0.05)]).unwrap();
-    let mut g = c.benchmark_group("evaluate");
-    g.sample_size(10);
+    println!(
+        "{:<14} {:>10} {:>10} {:>8}",
+        "bench", "wall ms", "CPU ms", "/FK"
+    );
     for n in [1_000usize, 100_000] {
+        let samples = if n > 10_000 { 5 } else { 21 };
         let d = data(&robot, n);
         let models = [
             ModelSpec {
@@ -68,16 +77,49 @@ fn bench(c: &mut Criterion) {
                 base: BaseMode::Register,
             },
         ];
-        g.bench_function(format!("errors_{n}"), |b| {
-            b.iter(|| evaluate::evaluate_points(&robot, &models, &d, "bench").unwrap())
+        let chain = robot.chain();
+        let (_, fk) = common::median(samples, || {
+            let mut acc = 0.0;
+            for q in &d.q {
+                acc += chain.fk(q).p.x;
+            }
+            std::hint::black_box(acc);
         });
         let e =
             Evaluation::Points(evaluate::evaluate_points(&robot, &models, &d, "bench").unwrap());
-        g.bench_function(format!("json_{n}"), |b| b.iter(|| report::json(&e)));
-        g.bench_function(format!("svg_{n}"), |b| b.iter(|| plot::svg(&e).unwrap()));
+        let benches: [(String, Box<dyn Fn()>); 3] = [
+            (
+                format!("errors_{n}"),
+                Box::new(|| {
+                    std::hint::black_box(
+                        evaluate::evaluate_points(&robot, &models, &d, "bench").unwrap(),
+                    );
+                }),
+            ),
+            (
+                format!("json_{n}"),
+                Box::new(|| {
+                    std::hint::black_box(report::json(&e));
+                }),
+            ),
+            (
+                format!("svg_{n}"),
+                Box::new(|| {
+                    std::hint::black_box(plot::svg(&e).unwrap());
+                }),
+            ),
+        ];
+        for (name, f) in benches {
+            if !common::selected(&name) {
+                continue;
+            }
+            let (wall, cpu) = common::median(samples, f);
+            println!(
+                "{name:<14} {:>10.2} {:>10.2} {:>8.1}",
+                wall * 1e3,
+                cpu * 1e3,
+                cpu / fk
+            );
+        }
     }
-    g.finish();
 }
-
-criterion_group!(benches, bench);
-criterion_main!(benches);

@@ -5,13 +5,16 @@
 //!   comparison: pool, Jacobians of the 27 parameters (25 identifiable from points), the design.
 //! - `plan_i_50_full`: the same as the command line runs it by default: the design, the ladder of
 //!   six more designs (10 to 100 configurations) and the random-configuration predictions.
+//!
+//! `cargo bench --bench plan` (or `-- plan_d` for the matching ones) prints each one's median
+//! wall and CPU time over 5 samples and the wall time's ratio to the 1 s target.
 
-use criterion::{criterion_group, criterion_main, Criterion};
+mod common;
+
 use kincal::plan::{self, Config};
 use kincal::robot::Robot;
 use std::hint::black_box;
 use std::path::Path;
-use std::time::Duration;
 
 fn config(robot: &Robot, criterion: plan::Criterion, full: bool) -> Config {
     let params = kincal::params::select(robot, None, "bench").unwrap();
@@ -24,29 +27,25 @@ fn config(robot: &Robot, criterion: plan::Criterion, full: bool) -> Config {
     cfg
 }
 
-fn bench(c: &mut Criterion) {
+fn main() {
     let robot =
         Robot::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/ur5.toml")).unwrap();
-    let mut g = c.benchmark_group("plan");
-    g.sample_size(10)
-        .measurement_time(Duration::from_secs(20))
-        .warm_up_time(Duration::from_secs(1));
-    for (name, criterion) in [
-        ("plan_d_50", plan::Criterion::D),
-        ("plan_i_50", plan::Criterion::I),
-        ("plan_hybrid_50", plan::Criterion::Hybrid),
+    for (name, criterion, full) in [
+        ("plan_d_50", plan::Criterion::D, false),
+        ("plan_i_50", plan::Criterion::I, false),
+        ("plan_hybrid_50", plan::Criterion::Hybrid, false),
+        ("plan_i_50_full", plan::Criterion::I, true),
     ] {
-        let cfg = config(&robot, criterion, false);
-        g.bench_function(name, |b| {
-            b.iter(|| black_box(plan::plan(&robot, &cfg).unwrap()))
+        if !common::selected(name) {
+            continue;
+        }
+        let cfg = config(&robot, criterion, full);
+        let (wall, cpu) = common::median(5, || {
+            black_box(plan::plan(&robot, &cfg).unwrap());
         });
+        println!(
+            "{name:<16} {wall:.3} s wall, {cpu:.3} s CPU, {:.2} of the 1 s target",
+            wall / 1.0
+        );
     }
-    let cfg = config(&robot, plan::Criterion::I, true);
-    g.bench_function("plan_i_50_full", |b| {
-        b.iter(|| black_box(plan::plan(&robot, &cfg).unwrap()))
-    });
-    g.finish();
 }
-
-criterion_group!(benches, bench);
-criterion_main!(benches);

@@ -1,8 +1,12 @@
 //! Speed of identification from probe touches: the normal equations of the joint plane model, and
 //! the whole `identify --planes` pipeline (gauge analysis and LM, or the iterated linear models),
 //! on the PUMA 560 touching Zhong and Lewis's three planes with Table 4's errors.
+//!
+//! `cargo bench --bench planes` prints each one's median wall and CPU time (21 samples of the
+//! normal equations, 11 of each pipeline).
 
-use criterion::{criterion_group, criterion_main, Criterion};
+mod common;
+
 use kincal::identify::normal_equations;
 use kincal::identify::solver::SolverKind;
 use kincal::identify::touches::{identify_planes, PlanesConfig};
@@ -52,7 +56,7 @@ fn setup(count: usize) -> (Robot, Planes, Touches) {
     (r, oriented, t)
 }
 
-fn bench(c: &mut Criterion) {
+fn main() {
     let (r, planes, t) = setup(60);
     let sel = params::select(&r, None, "bench").unwrap();
     let chain = r.chain();
@@ -65,23 +69,27 @@ fn bench(c: &mut Criterion) {
         gauge: None,
     };
     let x = prob.start();
-    c.bench_function(
-        "planes normal equations, 180 touches, 23 + 9 unknowns",
-        |b| b.iter(|| normal_equations(&prob, &x)),
+    let (wall, cpu) = common::median(21, || {
+        std::hint::black_box(normal_equations(&prob, &x));
+    });
+    println!(
+        "planes normal equations, 180 touches, 23 + 9 unknowns: {:.1} us wall, {:.1} us CPU",
+        wall * 1e6,
+        cpu * 1e6
     );
-    let mut g = c.benchmark_group("identify --planes, general model, 180 touches");
-    g.sample_size(10);
     for solver in [SolverKind::Lm, SolverKind::Linear] {
         let cfg = PlanesConfig {
             solver,
             ..PlanesConfig::default()
         };
-        g.bench_function(solver.name(), |b| {
-            b.iter(|| identify_planes(&r, &sel, &planes, &t, &cfg).unwrap())
+        let (wall, cpu) = common::median(11, || {
+            std::hint::black_box(identify_planes(&r, &sel, &planes, &t, &cfg).unwrap());
         });
+        println!(
+            "identify --planes, general model, 180 touches, {}: {:.2} ms wall, {:.2} ms CPU",
+            solver.name(),
+            wall * 1e3,
+            cpu * 1e3
+        );
     }
-    g.finish();
 }
-
-criterion_group!(benches, bench);
-criterion_main!(benches);

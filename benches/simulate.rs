@@ -7,13 +7,18 @@
 //! - `points_1m_csv`: the same and the CSV text `kincal simulate --measure points` writes.
 //! - `tracker_stream_1m`: one million tracker samples of a 38-waypoint program (the joints at
 //!   each sample's time, true FK, noise): `simulate::stream::tracker_stream`.
+//!
+//! `cargo bench --bench simulate` (or `-- csv` for the matching ones) prints each one's median
+//! wall and CPU time (process, all threads) over 5 samples and the CPU time's ratio to a physical
+//! reference measured in the same run: one pass of the forward kinematics over the same 10^6
+//! configurations. The command as a user runs it, CSV file out, is in `benches/io.rs`.
 
-use criterion::{criterion_group, criterion_main, Criterion};
+mod common;
+
 use kincal::robot::Robot;
 use kincal::simulate::{self, Noise, Stream, StreamOptions};
 use std::hint::black_box;
 use std::path::Path;
-use std::time::Duration;
 
 const N: usize = 1_000_000;
 
@@ -34,35 +39,46 @@ fn setup() -> (Robot, kincal::kinematics::Chain) {
     (robot, chain)
 }
 
-fn bench(c: &mut Criterion) {
+fn main() {
     let (robot, chain) = setup();
     let noise = Noise::position(0.01);
-    let mut g = c.benchmark_group("simulate");
-    g.sample_size(10);
-    g.measurement_time(Duration::from_secs(8));
-    g.warm_up_time(Duration::from_secs(1));
-    g.bench_function("points_1m", |b| {
-        b.iter(|| {
-            let q = simulate::random_configurations(
-                &robot,
-                N,
-                &mut simulate::rng(1, Stream::Configurations),
-            );
-            let p = simulate::points(&chain, &q, &noise, &mut simulate::rng(1, Stream::Noise));
-            black_box(p.len())
-        })
+    let configurations =
+        simulate::random_configurations(&robot, N, &mut simulate::rng(1, Stream::Configurations));
+    let (_, fk) = common::median(5, || {
+        let mut acc = 0.0;
+        for q in &configurations {
+            acc += chain.fk(q).p.x;
+        }
+        black_box(acc);
     });
-    g.bench_function("points_1m_csv", |b| {
-        b.iter(|| {
-            let q = simulate::random_configurations(
-                &robot,
-                N,
-                &mut simulate::rng(1, Stream::Configurations),
-            );
-            let p = simulate::points(&chain, &q, &noise, &mut simulate::rng(1, Stream::Noise));
-            let text = simulate::csv::points_csv(&robot, &p, &simulate::csv::Labels::default());
-            black_box(text.len())
-        })
+    println!(
+        "{:<18} {:>8} {:>8} {:>6}",
+        "bench", "wall s", "CPU s", "/FK"
+    );
+    let time = |name: &str, f: &mut dyn FnMut()| {
+        if common::selected(name) {
+            let (wall, cpu) = common::median(5, f);
+            println!("{name:<18} {wall:>8.3} {cpu:>8.3} {:>6.1}", cpu / fk);
+        }
+    };
+    time("points_1m", &mut || {
+        let q = simulate::random_configurations(
+            &robot,
+            N,
+            &mut simulate::rng(1, Stream::Configurations),
+        );
+        let p = simulate::points(&chain, &q, &noise, &mut simulate::rng(1, Stream::Noise));
+        black_box(p.len());
+    });
+    time("points_1m_csv", &mut || {
+        let q = simulate::random_configurations(
+            &robot,
+            N,
+            &mut simulate::rng(1, Stream::Configurations),
+        );
+        let p = simulate::points(&chain, &q, &noise, &mut simulate::rng(1, Stream::Noise));
+        let text = simulate::csv::points_csv(&robot, &p, &simulate::csv::Labels::default());
+        black_box(text.len());
     });
     let opt = StreamOptions {
         duration: N as f64 / 10.0,
@@ -72,21 +88,15 @@ fn bench(c: &mut Criterion) {
     let wp =
         simulate::random_configurations(&robot, 38, &mut simulate::rng(2, Stream::Configurations));
     let program = simulate::Program::new(wp, &opt).unwrap();
-    g.bench_function("tracker_stream_1m", |b| {
-        b.iter(|| {
-            let (t, p) = simulate::stream::tracker_stream(
-                &program,
-                &chain,
-                &opt,
-                0.01,
-                &mut simulate::rng(1, Stream::Noise),
-            );
-            assert_eq!(t.len(), N + 1);
-            black_box(p.len())
-        })
+    time("tracker_stream_1m", &mut || {
+        let (t, p) = simulate::stream::tracker_stream(
+            &program,
+            &chain,
+            &opt,
+            0.01,
+            &mut simulate::rng(1, Stream::Noise),
+        );
+        assert_eq!(t.len(), N + 1);
+        black_box(p.len());
     });
-    g.finish();
 }
-
-criterion_group!(benches, bench);
-criterion_main!(benches);

@@ -1,6 +1,6 @@
-//! CPU clocks shared by the benchmarks that print their own ratios (`fk`, `identify`): on a
-//! machine shared with other work, wall time measures the load, not the code. Each bench uses one
-//! of the two clocks, hence the `dead_code` allowance.
+//! CPU clocks and a median timer shared by the benchmarks, which print their own ratios: on a
+//! machine shared with other work, wall time measures the load, not the code. Each bench uses some
+//! of them, hence the `dead_code` allowance.
 #![allow(dead_code)]
 
 /// CPU time (ns) of the calling thread.
@@ -38,4 +38,30 @@ fn cpu_ns(_clock: i32) -> f64 {
     use std::time::Instant;
     static START: OnceLock<Instant> = OnceLock::new();
     START.get_or_init(Instant::now).elapsed().as_nanos() as f64
+}
+
+/// Median (wall s, process CPU s) of `samples` runs of `f`.
+pub fn median(samples: usize, mut f: impl FnMut()) -> (f64, f64) {
+    let mut wall = Vec::with_capacity(samples);
+    let mut cpu = Vec::with_capacity(samples);
+    for _ in 0..samples {
+        let (c, w) = (process_cpu_ns(), std::time::Instant::now());
+        f();
+        wall.push(w.elapsed().as_secs_f64());
+        cpu.push((process_cpu_ns() - c) * 1e-9);
+    }
+    wall.sort_by(f64::total_cmp);
+    cpu.sort_by(f64::total_cmp);
+    (wall[samples / 2], cpu[samples / 2])
+}
+
+/// The first command-line argument that is not an option (`cargo bench` passes `--bench`): a
+/// filter on the benchmark names.
+pub fn filter() -> Option<String> {
+    std::env::args().skip(1).find(|a| !a.starts_with("--"))
+}
+
+/// Whether the benchmark `name` passes the command line's filter.
+pub fn selected(name: &str) -> bool {
+    filter().map_or(true, |f| name.contains(f.as_str()))
 }

@@ -1,0 +1,199 @@
+//! The I/O-bound commands as a user runs them, through the release binary: `kincal simulate`
+//! writing 10^6 points, `kincal evaluate` of those 10^6 points (nominal and calibrated models,
+//! bases registered), and `kincal sync` on datasets/ur5-tracker with `--robot`.
+//!
+//! `cargo bench --bench io` (or `-- evaluate` for one) prints, per command, the median wall time
+//! and CPU time (user + sys of the child process, all threads) over the samples, the wall time's
+//! ratio to the previous release's figure (issue #16, measured on main 18cddbb on a quiet
+//! 2-core machine: simulate 2.1 s, evaluate 2.9 s, sync 0.37 s) and the CPU time's ratio to a
+//! physical reference measured in the same run: reading the command's input files into memory
+//! and writing as many bytes as the command wrote (`/ref`). A machine shared with other work
+//! inflates wall time; the CPU figures are the fairer ones there.
+
+mod common;
+
+use common::selected;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+const SAMPLES: usize = 5;
+
+/// CPU seconds (user + sys) of the waited-for children so far.
+#[cfg(target_os = "linux")]
+fn children_cpu() -> f64 {
+    #[repr(C)]
+    struct Timeval {
+        sec: i64,
+        usec: i64,
+    }
+    #[repr(C)]
+    struct Rusage {
+        utime: Timeval,
+        stime: Timeval,
+        rest: [i64; 14],
+    }
+    extern "C" {
+        fn getrusage(who: i32, usage: *mut Rusage) -> i32;
+    }
+    let mut u = Rusage {
+        utime: Timeval { sec: 0, usec: 0 },
+        stime: Timeval { sec: 0, usec: 0 },
+        rest: [0; 14],
+    };
+    // SAFETY: `u` is a valid, writable struct rusage (two timevals and 14 longs on 64-bit Linux).
+    let rc = unsafe { getrusage(-1, &mut u) }; // RUSAGE_CHILDREN
+    assert_eq!(rc, 0, "getrusage");
+    let t = |v: &Timeval| v.sec as f64 + v.usec as f64 * 1e-6;
+    t(&u.utime) + t(&u.stime)
+}
+
+/// Without the child clock, wall time stands in.
+#[cfg(not(target_os = "linux"))]
+fn children_cpu() -> f64 {
+    f64::NAN
+}
+
+fn kincal() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_kincal"));
+    c.current_dir(env!("CARGO_MANIFEST_DIR")).arg("--quiet");
+    c
+}
+
+/// Run `cmd` and check it succeeded.
+fn run(cmd: &mut Command) {
+    let out = cmd.output().expect("kincal runs");
+    assert!(
+        out.status.success(),
+        "{cmd:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Median (wall s, CPU s) of `SAMPLES` runs of `make()`.
+fn median(mut make: impl FnMut() -> Command) -> (f64, f64) {
+    let mut wall = Vec::new();
+    let mut cpu = Vec::new();
+    for _ in 0..SAMPLES {
+        let mut cmd = make();
+        let (c, w) = (children_cpu(), Instant::now());
+        run(&mut cmd);
+        wall.push(w.elapsed().as_secs_f64());
+        cpu.push(children_cpu() - c);
+    }
+    wall.sort_by(f64::total_cmp);
+    cpu.sort_by(f64::total_cmp);
+    (wall[SAMPLES / 2], cpu[SAMPLES / 2])
+}
+
+/// The reference: read `inputs` into memory and write `bytes` bytes to a file in `dir`; median
+/// CPU seconds of this process.
+fn reference(dir: &Path, inputs: &[PathBuf], bytes: u64) -> f64 {
+    let out = dir.join("reference.out");
+    let (_, cpu) = common::median(SAMPLES, || {
+        let mut total = 0;
+        for p in inputs {
+            total += std::hint::black_box(std::fs::read(p).expect("input")).len();
+        }
+        let block = vec![b'0'; 1 << 16];
+        let mut f = std::fs::File::create(&out).expect("reference file");
+        let mut left = bytes;
+        while left > 0 {
+            let k = left.min(block.len() as u64) as usize;
+            std::io::Write::write_all(&mut f, &block[..k]).expect("write");
+            left -= k as u64;
+        }
+        std::hint::black_box(total);
+    });
+    cpu
+}
+
+fn size(p: &Path) -> u64 {
+    std::fs::metadata(p).map_or(0, |m| m.len())
+}
+
+fn main() {
+    let dir = std::env::temp_dir().join(format!("kincal-bench-io-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temporary directory");
+    let points = dir.join("points.csv");
+    let simulate = |out: &Path| {
+        let mut c = kincal();
+        c.args([
+            "simulate",
+            "--robot",
+            "robots/ur5.toml",
+            "--measure",
+            "points",
+        ])
+        .args([
+            "--count",
+            "1000000",
+            "--error-scale",
+            "0.1,0.01",
+            "--noise",
+            "0.01",
+        ])
+        .args(["--base", "2800,-450,320,1.5,-2,147", "-o"])
+        .arg(out);
+        c
+    };
+    run(&mut simulate(&points));
+    println!(
+        "median of {SAMPLES}; {} threads available",
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    );
+    println!(
+        "{:<10} {:>8} {:>8} {:>10} {:>8}",
+        "command", "wall s", "CPU s", "/previous", "/ref"
+    );
+    let report = |name: &str, (wall, cpu): (f64, f64), previous: f64, reference: f64| {
+        println!(
+            "{name:<10} {wall:>8.3} {cpu:>8.3} {:>10.2} {:>8.1}",
+            wall / previous,
+            cpu / reference
+        );
+    };
+    if selected("simulate") {
+        let out = dir.join("simulated.csv");
+        let t = median(|| simulate(&out));
+        report("simulate", t, 2.1, reference(&dir, &[], size(&out)));
+    }
+    if selected("evaluate") {
+        let out = dir.join("report.txt");
+        let t = median(|| {
+            let mut c = kincal();
+            c.args(["evaluate", "--robot", "robots/ur5.toml"])
+                .args([
+                    "--calibrated",
+                    "tests/data/golden/ur5_calibrated.toml",
+                    "-o",
+                ])
+                .arg(&out)
+                .arg(&points);
+            c
+        });
+        let r = reference(&dir, std::slice::from_ref(&points), size(&out));
+        report("evaluate", t, 2.9, r);
+    }
+    if selected("sync") {
+        let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/ur5-tracker");
+        let out = dir.join("synced.csv");
+        let t = median(|| {
+            let mut c = kincal();
+            c.args(["sync", "--robot", "robots/ur5.toml"])
+                .arg("--joints")
+                .arg(data.join("stream-joints.csv"))
+                .arg("--tracker")
+                .arg(data.join("stream-tracker.csv"))
+                .arg("-o")
+                .arg(&out);
+            c
+        });
+        let inputs = [
+            data.join("stream-joints.csv"),
+            data.join("stream-tracker.csv"),
+        ];
+        report("sync", t, 0.37, reference(&dir, &inputs, size(&out)));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
