@@ -4,11 +4,11 @@
 //! cost evaluations; target under 1 s on the 2-core machine.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use kincal::identify::de::De;
 use kincal::kinematics::Frame;
 use kincal::measure::Points;
 use kincal::measure::RegisteredPoints;
 use kincal::robot::Robot;
+use kincal::solve::de::De;
 use kincal::solve::metaheuristic::{run_in_unit_cube, Bounds, MeanBlockNorm};
 use nalgebra::Vector3;
 use rand::SeedableRng;

@@ -3,12 +3,12 @@
 //! on the PUMA 560 touching Zhong and Lewis's three planes with Table 4's errors.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use kincal::identify::normal_equations;
-use kincal::identify::solver::SolverKind;
 use kincal::identify::touches::{identify_planes, PlanesConfig};
 use kincal::measure::planes::{synth::touch_planes, PlaneModel, PlaneProblem, Planes, Touches};
 use kincal::params;
 use kincal::robot::Robot;
+use kincal::solve::normal_equations;
+use kincal::solve::solver::SolverKind;
 use rand::SeedableRng;
 use std::path::Path;
 

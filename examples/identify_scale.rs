@@ -4,8 +4,8 @@
 //! `cargo run --release --example identify_scale -- 1000000`
 
 use kincal::identify::run::{self, Config};
-use kincal::measure::Measurements;
 use kincal::measure::logs::LogMeta;
+use kincal::measure::Measurements;
 use kincal::measure::Points;
 use kincal::params;
 use kincal::robot::Robot;

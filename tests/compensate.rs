@@ -5,12 +5,12 @@ mod common;
 
 use assert_cmd::Command;
 use common::{kincal, load_robot, read_json, rms, stdout_of, stdout_text};
-use kincal::identify::normal_equations;
 use kincal::io::csvlog::parse_table;
 use kincal::io::TableSpec;
 use kincal::kinematics::{ik, Frame, Twist};
 use kincal::measure::{PointProblem, Points};
 use kincal::robot::Robot;
+use kincal::solve::normal_equations;
 use kincal::units::Units;
 use nalgebra::{DMatrix, Vector3};
 use predicates::prelude::*;

@@ -15,7 +15,7 @@
 //! once as it comes (all cores) and once pinned to one core with `taskset -c 0`, where `taskset`
 //! exists; both must give the golden bytes (kincal's thread count follows the cores it may run
 //! on). `ur5_points_many.csv` has more than one chunk of measurements (2100 >
-//! `identify::CHUNK_BLOCKS`), so its normal equations really are summed on two threads, and the
+//! `solve::CHUNK_BLOCKS`), so its normal equations really are summed on two threads, and the
 //! de/pso cases' populations are large enough to be evaluated on two threads.
 //!
 //! Normalised before comparing: only the path of the per-run temporary directory the outputs are

@@ -6,14 +6,14 @@ use assert_cmd::Command;
 use common::{
     data_path, kincal, library_robot, load_robot, read_json, robot_path, stderr_text, stdout_text,
 };
-use kincal::identify::lm::Damping;
 use kincal::identify::run::{self, BaseMode, Config};
-use kincal::identify::solver::SolverKind;
 use kincal::measure::logs::{LogMeta, Split};
 use kincal::measure::Measurements;
 use kincal::measure::{Points, Poses};
 use kincal::params;
 use kincal::robot::Robot;
+use kincal::solve::lm::Damping;
+use kincal::solve::solver::SolverKind;
 use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -604,7 +604,7 @@ fn cli_khanesar_six_parameters_against_the_full_set() {
 /// exact where the residual vanishes).
 #[test]
 fn problem_jacobians_match_central_differences() {
-    use kincal::identify::Problem;
+    use kincal::solve::Problem;
     let nominal = library_robot("irb2000.toml");
     let set = params::select(&nominal, Some(&["default".to_string()]), "t").unwrap();
     let errors = errors_for(&nominal, &set.names());
@@ -627,15 +627,15 @@ fn problem_jacobians_match_central_differences() {
     for prob in [&pp as &dyn Problem, &pq as &dyn Problem] {
         let n = prob.dim();
         let x = vec![0.0; n];
-        let (jac, _) = kincal::identify::stacked(prob, &x, None);
+        let (jac, _) = kincal::solve::stacked(prob, &x, None);
         for k in 0..n {
             let h = 1e-6;
             let mut xp = x.clone();
             let mut xm = x.clone();
             xp[k] += h;
             xm[k] -= h;
-            let (_, rp) = kincal::identify::stacked(prob, &xp, None);
-            let (_, rm) = kincal::identify::stacked(prob, &xm, None);
+            let (_, rp) = kincal::solve::stacked(prob, &xp, None);
+            let (_, rm) = kincal::solve::stacked(prob, &xm, None);
             let fd = (rp - rm) / (2.0 * h);
             let err = (fd - jac.column(k)).amax();
             assert!(

@@ -3,11 +3,8 @@
 
 use super::logargs::LogArgs;
 use crate::error::{Error, Result};
-use crate::identify::lm::Damping;
 use crate::identify::report::Status;
-use crate::identify::robust::{Loss, RobustOptions};
 use crate::identify::run::{self, BaseMode, Config};
-use crate::identify::solver::{Observer, SharedObserver, SolverKind};
 use crate::identify::touches::{identify_planes, PlanesConfig};
 use crate::io::{Input, Output, OutputTarget};
 use crate::measure::logs::{points_from_table, poses_from_table, read_log_table_with, LogMeta};
@@ -16,6 +13,9 @@ use crate::measure::plausibility;
 use crate::measure::{MeasureKind, Measurements};
 use crate::params;
 use crate::robot::Robot;
+use crate::solve::lm::Damping;
+use crate::solve::robust::{Loss, RobustOptions};
+use crate::solve::solver::{Observer, SharedObserver, SolverKind};
 use clap::{Args, ValueEnum};
 use std::io::IsTerminal;
 use std::path::PathBuf;

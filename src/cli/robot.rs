@@ -3,13 +3,13 @@
 //! export`: a robot file as URDF.
 
 use crate::error::Result;
-use crate::identify::identifiability::{analyse_problem, Analysis, DEFAULT_TOLERANCE};
 use crate::io::output::{check_distinct, PathArg};
 use crate::io::{Output, OutputTarget};
 use crate::measure::{PointProblem, Points, PoseProblem, Poses};
 use crate::params;
 use crate::robot::urdf;
 use crate::robot::{Convention, JointType, Robot};
+use crate::solve::identifiability::{analyse_problem, Analysis, DEFAULT_TOLERANCE};
 use clap::{Args, Subcommand};
 use rand::SeedableRng;
 use std::fmt::Write;

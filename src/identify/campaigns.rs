@@ -10,14 +10,14 @@
 //! which fixes the gauge (moving every frame together is what the base parameters do).
 
 use super::run::{self, BaseMode, Config, Outcome};
-use super::solver::{self, SolverKind};
-use super::{BlockSink, Problem};
 use crate::error::{Error, Location, Result};
 use crate::kinematics::{register, rotation_vector, Frame};
 use crate::measure::logs::LogMeta;
 use crate::measure::Measurements;
 use crate::params::ParamSet;
 use crate::robot::{ParamGroup, Robot};
+use crate::solve::solver::{self, SolverKind};
+use crate::solve::{BlockSink, Problem};
 use nalgebra::Vector3;
 use std::ops::Range;
 

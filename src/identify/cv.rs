@@ -26,7 +26,6 @@
 //! model, the chain with or without error-model terms ([`crate::model`]).
 
 use super::run::{self, BaseMode, Config};
-use super::threads;
 use crate::error::{Error, Result};
 use crate::kinematics::{register, Chain, Frame};
 use crate::measure::logs::LogMeta;
@@ -34,6 +33,7 @@ use crate::measure::Measurements;
 use crate::model::{ErrorModel, ModelSpec};
 use crate::params::ParamSet;
 use crate::robot::{ParamGroup, Robot};
+use crate::solve::threads;
 use nalgebra::Vector3;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;

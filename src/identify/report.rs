@@ -56,12 +56,12 @@ pub struct Report {
     /// The derivative-free search (de, pso, abc, gsa): settings, bounds, cost of eq. 11 and its
     /// convergence history.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub search: Option<super::metaheuristic::SearchRecord>,
+    pub search: Option<crate::solve::metaheuristic::SearchRecord>,
     /// How the run ended: converged, stopped at an iteration limit, not converged, or worse than
     /// the start model (then the calibrated robot is not presented as better).
     pub status: Status,
     /// The loss the fit minimised and the measurements whose residual is far beyond the rest.
-    pub outliers: super::robust::OutlierReport,
+    pub outliers: crate::solve::robust::OutlierReport,
     /// Cross-validated held-out error on the training measurements (`--cv K`): K-fold, and
     /// leave-campaign-out when the log has campaigns.
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -11,20 +11,15 @@
 //!    measurements are in the robot's base frame, as for the controller's reported TCP in Motta et
 //!    al.'s control-unit model identification.
 //! 4. Find the parameters the data cannot identify, before solving
-//!    ([`super::identifiability::analyse_problem`]), and hold them at their start values.
-//! 5. Solve ([`super::solver::solve`]), then compute standard deviations from the residual
+//!    ([`crate::solve::identifiability::analyse_problem`]), and hold them at their start values.
+//! 5. Solve ([`crate::solve::solver::solve`]), then compute standard deviations from the residual
 //!    variance and `(J^T J)^-1`, the condition number and O1-O4 of the column-scaled Jacobian at
 //!    the answer, and the strongly correlated pairs.
 
-use super::identifiability::{self, Observability, Unidentifiable};
-use super::lm::{column_scales, inverse_normal};
 use super::report::{
     CalibrationRecord, Comparison, Convergence, Correlation, Fit, ParameterEstimate, Report,
     SplitRecord, Status, TestFit,
 };
-use super::robust::{self, OutlierReport, RobustFit, RobustOptions};
-use super::solver::{Solution, SolverKind, SolverOptions, Stop};
-use super::Problem;
 use crate::error::{Error, Location, Result};
 use crate::kinematics::{register, rotation_vector, Chain, Compiled, Frame};
 use crate::measure::logs::{LogMeta, Split};
@@ -32,6 +27,11 @@ use crate::measure::{MeasureKind, Measurements};
 use crate::model::{ErrorModel, Kinematics, ModelProblem};
 use crate::params::ParamSet;
 use crate::robot::{ParamGroup, Robot};
+use crate::solve::identifiability::{self, Observability, Unidentifiable};
+use crate::solve::lm::{column_scales, inverse_normal};
+use crate::solve::robust::{self, OutlierReport, RobustFit, RobustOptions};
+use crate::solve::solver::{Solution, SolverKind, SolverOptions, Stop};
+use crate::solve::Problem;
 use crate::units::Quantity;
 use nalgebra::{DMatrix, Vector3};
 use rand::seq::SliceRandom;
@@ -73,7 +73,7 @@ pub struct Config {
     pub correlation_threshold: f64,
     /// A fuller parameter set to compare the chosen one with, on the same data.
     pub compare_with: Option<ParamSet>,
-    /// The loss, its scale and whether to refit without outliers ([`super::robust`]).
+    /// The loss, its scale and whether to refit without outliers ([`crate::solve::robust`]).
     pub robust: RobustOptions,
     /// Folds of the cross-validated held-out error on the training measurements
     /// ([`super::cv`]); `None`: no cross-validation.
@@ -135,10 +135,10 @@ impl Outcome {
 }
 
 /// Run `f` over contiguous chunks of `0..n` (on all cores for large `n`) and collect in order.
-/// The chunks are fixed ([`super::map_chunks`]), not split by the number of cores, so sums over
+/// The chunks are fixed ([`crate::solve::map_chunks`]), not split by the number of cores, so sums over
 /// them are the same bytes on one core or many.
 fn par_chunks<T: Send>(n: usize, f: impl Fn(std::ops::Range<usize>) -> T + Sync) -> Vec<T> {
-    super::map_chunks(n, f)
+    crate::solve::map_chunks(n, f)
 }
 
 /// Model tool points of every measurement.
@@ -356,7 +356,7 @@ pub(crate) struct FitResult {
     /// The fitted terms.
     pub(crate) model: Option<ErrorModel>,
     /// What a derivative-free search did.
-    pub(crate) search: Option<super::metaheuristic::SearchRecord>,
+    pub(crate) search: Option<crate::solve::metaheuristic::SearchRecord>,
     /// How the solver converged, in its own words.
     pub(crate) convergence: Convergence,
     /// Residual norm of every training measurement (mm) at the start and at the answer.
@@ -468,7 +468,7 @@ pub(crate) fn fit(
         train.len(),
         &norms,
         cfg.robust.loss,
-        &|p, x| super::solver::solve(SolverKind::Lm, p, x, &cfg.options),
+        &|p, x| crate::solve::solver::solve(SolverKind::Lm, p, x, &cfg.options),
     )?;
     Ok(FitResult {
         outliers,
@@ -487,7 +487,7 @@ pub(crate) fn fit(
 
 /// Singular-value diagnostics of the column-scaled `J^T J`: condition number and O1-O4 (see
 /// [`identifiability`] for the definitions), `m` measurements.
-pub fn diagnostics(n: &super::Normal, m: usize) -> (f64, Observability) {
+pub fn diagnostics(n: &crate::solve::Normal, m: usize) -> (f64, Observability) {
     let d = column_scales(n);
     let k = d.len();
     let a = DMatrix::from_fn(k, k, |i, j| n.jtj[(i, j)] / (d[i] * d[j]));

@@ -4,11 +4,11 @@
 //! `min |r|^2 + sum_k (w c_k)^2`).
 
 use super::{apply, ErrorModel};
-use crate::identify::{BlockSink, Problem};
 use crate::kinematics::{rotation_vector, Chain, Twist};
 use crate::measure::Measurements;
 use crate::params::ParamSet;
 use crate::robot::ParamGroup;
+use crate::solve::{BlockSink, Problem};
 use std::ops::Range;
 
 /// Point or pose residuals of `chain` with `model`; parameters `x` are offsets of the free chain

@@ -2,10 +2,10 @@
 //! from simulated measurements.
 
 use super::*;
-use crate::identify::{identifiability, lm, Problem};
 use crate::measure::Measurements;
 use crate::measure::{Points, Poses};
 use crate::params::ParamSet;
+use crate::solve::{identifiability, lm, Problem};
 use rand::{Rng, SeedableRng};
 
 fn ur5() -> Robot {
@@ -46,15 +46,15 @@ fn check_jacobian(data: &Measurements, robot: &Robot, model: &ErrorModel) {
     // the world-frame rotation rate exactly.
     let x = vec![0.0; n];
     let blocks = p.blocks();
-    let (jac, _) = crate::identify::stacked(&p, &x, None);
+    let (jac, _) = crate::solve::stacked(&p, &x, None);
     for k in 0..n {
         let h = 1e-6;
         let mut xp = x.clone();
         let mut xm = x.clone();
         xp[k] += h;
         xm[k] -= h;
-        let (_, rp) = crate::identify::stacked(&p, &xp, None);
-        let (_, rm) = crate::identify::stacked(&p, &xm, None);
+        let (_, rp) = crate::solve::stacked(&p, &xp, None);
+        let (_, rm) = crate::solve::stacked(&p, &xm, None);
         let fd = (rp - rm) / (2.0 * h);
         let col = jac.column(k);
         let scale = 1.0 + col.norm();

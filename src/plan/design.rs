@@ -466,10 +466,10 @@ fn best_candidate(
         }
         best
     };
-    let parts = crate::identify::chunks(
+    let parts = crate::solve::chunks(
         n,
         if n >= 1000 {
-            crate::identify::threads()
+            crate::solve::threads()
         } else {
             1
         },

@@ -3,7 +3,7 @@
 //! 1. A pool of admissible random configurations ([`admissible`]): within the joint limits, and
 //!    passing the workspace, tracker and singularity checks on the nominal model.
 //! 2. The identification Jacobian of every candidate, taken from the measurement problem
-//!    ([`crate::identify::Problem`]) identify would solve (points or poses, the same free
+//!    ([`crate::solve::Problem`]) identify would solve (points or poses, the same free
 //!    parameters, the base parameters freed as identify frees them by default), its columns
 //!    scaled to unit RMS over the pool; the parameters no pool measurement can identify
 //!    ([`identifiability::analyse_problem`]) are dropped, as identify holds them.
@@ -24,12 +24,12 @@ pub mod file;
 pub use file::{csv, read_configurations, Configurations};
 
 use crate::error::{Error, Result};
-use crate::identify::identifiability::{self, Observability, Unidentifiable};
 use crate::identify::run::BaseMode;
 use crate::measure::{MeasureKind, Measurements};
 use crate::measure::{Points, Poses};
 use crate::params::ParamSet;
 use crate::robot::{ParamGroup, Robot};
+use crate::solve::identifiability::{self, Observability, Unidentifiable};
 use admissible::Constraints;
 use design::{Blocks, SearchOptions};
 use nalgebra::{DMatrix, Matrix3, Vector3};
@@ -199,7 +199,7 @@ fn jacobian_blocks(
     let p = problem.dim();
     let rows = problem.max_rows();
     let x = vec![0.0; p];
-    let parts = crate::identify::map_chunks(problem.blocks(), |range| {
+    let parts = crate::solve::map_chunks(problem.blocks(), |range| {
         let mut out = Vec::with_capacity(range.len() * rows * p);
         problem.eval(&x, range, true, &mut |_, _, jac| out.extend_from_slice(jac));
         out

@@ -203,11 +203,11 @@ pub struct Labels<'a> {
 /// on all cores in contiguous chunks (the text does not depend on the number of cores).
 fn rows(n: usize, row: impl Fn(usize, &mut String) + Sync) -> String {
     let threads = if n >= 20_000 {
-        crate::identify::threads()
+        crate::solve::threads()
     } else {
         1
     };
-    let ranges = crate::identify::chunks(n, threads);
+    let ranges = crate::solve::chunks(n, threads);
     let format = |r: std::ops::Range<usize>| {
         let mut s = String::with_capacity(r.len() * 128);
         for i in r {

@@ -134,7 +134,7 @@ pub fn read_joints<R: Rng>(q: &[f64], noise: &Noise, rng: &mut R) -> Vec<f64> {
 /// large (the result does not depend on the number of threads).
 pub fn par_map<T: Send, F: Fn(usize) -> T + Sync>(n: usize, f: F) -> Vec<T> {
     let threads = if n >= 20_000 {
-        crate::identify::threads()
+        crate::solve::threads()
     } else {
         1
     };
@@ -143,7 +143,7 @@ pub fn par_map<T: Send, F: Fn(usize) -> T + Sync>(n: usize, f: F) -> Vec<T> {
     }
     let f = &f;
     std::thread::scope(|s| {
-        let handles: Vec<_> = crate::identify::chunks(n, threads)
+        let handles: Vec<_> = crate::solve::chunks(n, threads)
             .into_iter()
             .map(|r| s.spawn(move || r.map(f).collect::<Vec<T>>()))
             .collect();

@@ -574,13 +574,13 @@ pub fn estimate_offset(
 /// on its own, so the result does not depend on the number of cores.
 fn par_grid<T: Send>(n: i64, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
     let n = n.max(0) as usize;
-    let threads = crate::identify::threads();
+    let threads = crate::solve::threads();
     if threads <= 1 || n < 16 {
         return (0..n).map(f).collect();
     }
     let f = &f;
     std::thread::scope(|s| {
-        let handles: Vec<_> = crate::identify::chunks(n, threads)
+        let handles: Vec<_> = crate::solve::chunks(n, threads)
             .into_iter()
             .map(|r| s.spawn(move || r.map(f).collect::<Vec<T>>()))
             .collect();
