@@ -166,7 +166,7 @@ fn error_sums_of(kin: &Kinematics, data: &Measurements) -> (f64, f64) {
         for i in r {
             let f = match &mut compiled {
                 Some(c) => c.fk(data.joints(i)),
-                None => kin.fk(data.joints(i)),
+                None => kin.fk_with(data.joints(i), data.payload(i)),
             };
             sp += (f.p - data.position(i)).norm_squared();
             if let Measurements::Poses(p) = data {

@@ -75,6 +75,21 @@ impl Measurements {
             Measurements::Poses(p) => p.p[i],
         }
     }
+    /// The payload of measurement `i` (a log's `payload` columns), or `None` for the robot
+    /// file's.
+    pub fn payload(&self, i: usize) -> Option<&crate::model::compliance::Payload> {
+        match self {
+            Measurements::Points(p) => p.payload(i),
+            Measurements::Poses(p) => p.payload(i),
+        }
+    }
+    /// Whether any measurement carries its own payload.
+    pub fn has_payload(&self) -> bool {
+        match self {
+            Measurements::Points(p) => !p.payload.is_empty(),
+            Measurements::Poses(p) => !p.payload.is_empty(),
+        }
+    }
     /// Residual rows per measurement.
     pub fn rows_per_measurement(&self) -> usize {
         match self {

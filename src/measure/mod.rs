@@ -7,6 +7,7 @@
 
 pub mod dataset;
 pub mod logs;
+pub mod payload;
 pub mod planes;
 pub mod plausibility;
 pub mod points;
