@@ -418,3 +418,256 @@ fn a_payload_column_the_model_does_not_use_is_a_warning() {
         "{err}"
     );
 }
+
+/// The `--model` grammar on hostile input: every malformed or absurd model exits 2 with what to
+/// change, never a panic, a hang or an allocation failure.
+#[test]
+fn hostile_model_strings_exit_2_with_the_fault_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let robot = robot_arg("ur5-gts3800.toml");
+    let log = dir.path().join("log.csv").display().to_string();
+    let (code, _, err) = run_kincal(&[
+        "simulate",
+        "--robot",
+        &robot,
+        "--measure",
+        "points",
+        "--count",
+        "60",
+        "--seed",
+        "1",
+        "--noise",
+        "0.01",
+        "-o",
+        &log,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    for (model, expect) in [
+        ("tilt@J", "'J' is not a joint number"),
+        ("complience", "unknown term 'complience'"),
+        ("", "empty model"),
+        ("+", "unknown term ''"),
+        ("geometric++compliance", "unknown term ''"),
+        ("auto+compliance", "unknown term 'auto'"),
+        ("harmonics:", "harmonic order ''"),
+        ("harmonics:,", "harmonic order ''"),
+        ("harmonics:0", "from 1 to 1000"),
+        ("harmonics:-1", "from 1 to 1000"),
+        ("harmonics:99999999999", "from 1 to 1000"),
+        ("spline:", "knot spacing ''"),
+        ("spline:0", "not a positive number"),
+        ("spline:-3", "not a positive number"),
+        ("spline:nan", "not a positive number"),
+        ("spline:inf", "not a positive number"),
+        ("spline:1e-300", "at most 2000"),
+        ("spline:1e-9", "give a knot spacing of at least 0.18 deg"),
+        ("spline:0.01@1", "at most 2000"),
+        ("compliance@", "is not a joint number"),
+        ("compliance@0", "'0' is not a joint number"),
+        ("compliance@7", "names joint 7"),
+        ("compliance@1-64", "has 6 joints"),
+        ("compliance@3-1", "runs backwards"),
+        ("tilt@1-", "'1-' is not a joint number"),
+        ("compliance@1-99999999999999999999", "is not a joint number"),
+        ("harmonics:1@-1", "'-1' is not a joint number"),
+        ("spline:5@1-6+spline:5@2", "twice"),
+        // Too many coefficients for the rows: refused by the equation count, quickly.
+        ("spline:0.2", "equations for 10827 free parameters"),
+    ] {
+        let (code, _, err) = run_kincal(&["identify", "--robot", &robot, "--model", model, &log]);
+        assert_eq!(code, 2, "--model '{model}': {err}");
+        assert!(err.contains(expect), "--model '{model}': {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}
+
+/// `[model]` tables in robot files with wrong types, wrong lengths, NaN and absurd values: exit
+/// 2 naming the file, line and what is wrong.
+#[test]
+fn hostile_model_tables_exit_2_with_file_and_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(robot_path("ur5-gts3800.toml")).unwrap();
+    let joints = write(
+        dir.path(),
+        "j.csv",
+        "q1,q2,q3,q4,q5,q6\n0,-90,90,-90,90,0\n",
+    );
+    let r6 = "ranges = [[0,1],[0,1],[0,1],[0,1],[0,1],[0,1]]";
+    for (extra, expect) in [
+        ("[model]\nterms = 5".to_string(), "expected a string"),
+        (
+            "[model]\nterms = \"compliance\"\ngravity = [0.0, 0.0, 0.0]".into(),
+            "gravity must be a non-zero direction",
+        ),
+        (
+            "[model]\nterms = \"compliance\"\ngravity = [nan, 0.0, 1.0]".into(),
+            "gravity must be a non-zero direction",
+        ),
+        (
+            "[model]\nterms = \"compliance\"\ngravity = [0.0, 0.0, -1.0, 4.0]".into(),
+            "gravity must be a non-zero direction",
+        ),
+        (
+            "[model]\nterms = \"compliance\"\ngravity = \"down\"".into(),
+            "invalid type",
+        ),
+        (
+            "[model]\nterms = \"compliance\"\nranges = [[0,1]]".into(),
+            "one [min, max] per joint",
+        ),
+        (
+            "[model]\nterms = \"compliance\"\nranges = [[0,1,2],[0,1],[0,1],[0,1],[0,1],[0,1]]"
+                .into(),
+            "one [min, max] per joint",
+        ),
+        (
+            "[model]\nterms = \"compliance\"\nranges = [[nan,1],[0,1],[0,1],[0,1],[0,1],[0,1]]"
+                .into(),
+            "one [min, max] per joint",
+        ),
+        (
+            "[model]\nterms = \"compliance\"\n[model.coefficients]\n\"c2.m3\" = 1.0".into(),
+            "need the 'ranges'",
+        ),
+        (
+            format!("[model]\nterms = \"compliance\"\n{r6}\n[model.coefficients]\n\"c2.m3\" = nan"),
+            "must be a finite number",
+        ),
+        (
+            format!(
+                "[model]\nterms = \"compliance\"\n{r6}\n[model.coefficients]\n\"c2.m3\" = \"x\""
+            ),
+            "invalid type",
+        ),
+        (
+            format!(
+                "[model]\nterms = \"compliance\"\n{r6}\n[model.coefficients]\n\"c2.m3\" = 1e308"
+            ),
+            "beyond 1e4 turns",
+        ),
+        (
+            format!("[model]\nterms = \"compliance\"\n{r6}\n[model.coefficients]\n\"c9\" = 1.0"),
+            "no such coefficient",
+        ),
+        (
+            format!("[model]\nterms = \"spline:0.00001\"\n{r6}"),
+            "at most 2000",
+        ),
+        (
+            "[model]\nterms = \"compliance\"\n[model.payload]\nmass = -1.0".into(),
+            "mass must be a number of kg from 0 to",
+        ),
+        (
+            "[model]\nterms = \"compliance\"\n[model.payload]\nmass = nan".into(),
+            "mass must be a number of kg from 0 to",
+        ),
+        (
+            "[model]\nterms = \"compliance\"\n[model.payload]\nmass = 1e300".into(),
+            "mass must be a number of kg from 0 to",
+        ),
+        (
+            "[model]\nterms = \"compliance\"\n[model.payload]\nmass = \"heavy\"".into(),
+            "invalid type",
+        ),
+        (
+            "[model]\nterms = \"compliance\"\n[model.payload]\ncom = [1.0, 2.0, 3.0]".into(),
+            "missing field `mass`",
+        ),
+        (
+            "[model]\nterms = \"compliance\"\n[model.payload]\nmass = 1.0\ncom = [1.0, 2.0]".into(),
+            "com must hold three finite numbers",
+        ),
+        (
+            "[model]\nterms = \"compliance\"\n[model.payload]\nmass = 1.0\ncom = [1e308, 0, 0]"
+                .into(),
+            "robot reaches",
+        ),
+        (
+            "[model]\nterms = \"compliance\"\npayload = 5".into(),
+            "invalid type",
+        ),
+    ] {
+        let robot = write(dir.path(), "bad.toml", &format!("{base}\n{extra}\n"));
+        let (code, _, err) = run_kincal(&["fk", "--robot", &robot, &joints]);
+        assert_eq!(code, 2, "{extra}: {err}");
+        assert!(
+            err.contains("bad.toml:") && err.contains(expect),
+            "{extra}: {err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}
+
+/// compensate with maps, compliance and tilts fitted on a narrow range, on targets far outside
+/// it: every target gets a command (the maps left out there), with one warning per joint.
+#[test]
+fn compensate_outside_the_fitted_ranges_warns_and_completes() {
+    let dir = tempfile::tempdir().unwrap();
+    let robot = robot_arg("ur5-gts3800.toml");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let centre = [0.0, -90.0, 90.0, -90.0, 90.0, 0.0];
+    let near: Vec<Vec<f64>> = (0..150)
+        .map(|_| {
+            centre
+                .iter()
+                .map(|c| c + rng.gen_range(-30.0..30.0))
+                .collect()
+        })
+        .collect();
+    let jr = write(dir.path(), "near.csv", &joints_csv(&near));
+    let log = dir.path().join("log.csv").display().to_string();
+    let (code, _, err) = run_kincal(&[
+        "simulate",
+        "--robot",
+        &robot,
+        "--measure",
+        "points",
+        "--configurations",
+        &jr,
+        "--seed",
+        "2",
+        "--noise",
+        "0.01",
+        "-o",
+        &log,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let cal = dir.path().join("cal.toml").display().to_string();
+    let (code, _, err) = run_kincal(&[
+        "identify",
+        "--robot",
+        &robot,
+        "--model",
+        "geometric+compliance+tilt+spline:10",
+        "-o",
+        &cal,
+        &log,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let far: Vec<Vec<f64>> = (0..20)
+        .map(|_| (0..6).map(|_| rng.gen_range(-170.0..170.0)).collect())
+        .collect();
+    let poses = stdout_of(&[
+        "fk",
+        "--robot",
+        &robot,
+        &write(dir.path(), "far.csv", &joints_csv(&far)),
+    ]);
+    let mut t = String::from("x,y,z,rx,ry,rz\n");
+    for line in poses.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        t.push_str(&format!("{}\n", f[6..12].join(",")));
+    }
+    let targets = write(dir.path(), "targets.csv", &t);
+    for method in ["joint", "pose"] {
+        let (code, out, err) =
+            run_kincal(&["compensate", "--robot", &cal, "--method", method, &targets]);
+        assert_eq!(code, 0, "{method}: {err}");
+        assert_eq!(out.lines().count(), 21, "{method}: {out}");
+        assert!(
+            err.contains("outside the range") && err.contains("maps are left out"),
+            "{err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}

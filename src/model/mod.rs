@@ -336,6 +336,29 @@ impl ErrorModel {
                     let h = robot.units.ang_in(*spacing);
                     for j in joints_of(joints, robot, true)? {
                         let [lo, hi] = ranges[j];
+                        let turn = std::f64::consts::TAU;
+                        let span = if hi - lo >= turn * (1.0 - 1e-9) {
+                            turn
+                        } else {
+                            hi - lo
+                        };
+                        let intervals = span / h;
+                        if intervals.is_nan()
+                            || intervals > spline::MAX_INTERVALS as f64 * (1.0 + 1e-9)
+                        {
+                            let unit = robot.units.angle.name();
+                            return Err(Error::Usage(format!(
+                                "--model spline:{} puts {} knot intervals on joint {} (its range spans {} {unit}); at most {}: give a knot spacing of at least {} {unit}",
+                                crate::io::fmt_num(*spacing),
+                                crate::io::fmt_num((span / h).ceil()),
+                                j + 1,
+                                crate::io::fmt_num(robot.units.ang_out(span)),
+                                spline::MAX_INTERVALS,
+                                crate::io::fmt_num(
+                                    robot.units.ang_out(span / spline::MAX_INTERVALS as f64)
+                                ),
+                            )));
+                        }
                         let knots = Knots::cover(lo, hi, h);
                         let names = (0..knots.count())
                             .map(|i| format!("q{}.spline.{i}", j + 1))

@@ -60,7 +60,7 @@ struct JointMassToml {
     #[serde(default)]
     mass: Option<Spanned<f64>>,
     #[serde(default)]
-    com: Option<Spanned<[f64; 3]>>,
+    com: Option<Spanned<Vec<f64>>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -68,7 +68,7 @@ struct JointMassToml {
 struct PayloadToml {
     mass: Spanned<f64>,
     #[serde(default)]
-    com: Option<Spanned<[f64; 3]>>,
+    com: Option<Spanned<Vec<f64>>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -76,9 +76,9 @@ struct PayloadToml {
 struct ModelToml {
     terms: Spanned<String>,
     #[serde(default)]
-    gravity: Option<Spanned<[f64; 3]>>,
+    gravity: Option<Spanned<Vec<f64>>>,
     #[serde(default)]
-    ranges: Option<Spanned<Vec<[f64; 2]>>>,
+    ranges: Option<Spanned<Vec<Vec<f64>>>>,
     #[serde(default)]
     coefficients: Option<BTreeMap<String, Spanned<f64>>>,
     #[serde(default)]
@@ -90,29 +90,41 @@ fn mass_of(
     text: &str,
     what: &str,
     mass: &Spanned<f64>,
-    com: &Option<Spanned<[f64; 3]>>,
+    com: &Option<Spanned<Vec<f64>>>,
+    reach: f64,
 ) -> Result<(f64, [f64; 3])> {
     let m = *mass.get_ref();
-    if !(m.is_finite() && m >= 0.0) {
+    if !(0.0..=super::compliance::MAX_MASS).contains(&m) {
         return Err(at(
             path,
             text,
             mass.span(),
-            format!("{what} mass must be a number of kg >= 0, found {m}"),
+            format!(
+                "{what} mass must be a number of kg from 0 to {}, found {}",
+                super::compliance::MAX_MASS,
+                crate::io::fmt_num(m)
+            ),
         ));
     }
     let c = match com {
         Some(c) => {
-            let v = *c.get_ref();
-            if !v.iter().all(|x| x.is_finite()) {
+            let v = c.get_ref();
+            let bound = crate::measure::plausibility::MAX_REACHES * reach.max(1.0);
+            if v.len() != 3
+                || !v.iter().all(|x| x.is_finite())
+                || nalgebra::Vector3::new(v[0], v[1], v[2]).norm() > bound
+            {
                 return Err(at(
                     path,
                     text,
                     c.span(),
-                    format!("{what} com must hold three finite numbers"),
+                    format!(
+                        "{what} com must hold three finite numbers [x, y, z] (the robot file's length unit) within {} robot reaches",
+                        crate::measure::plausibility::MAX_REACHES
+                    ),
                 ));
             }
-            v
+            [v[0], v[1], v[2]]
         }
         None => [0.0; 3],
     };
@@ -133,11 +145,12 @@ pub fn read(robot: &Robot, text: &str, path: &str) -> Result<Option<ModelRecord>
             format!("[model]: {}", e.message().trim()),
         )
     })?;
+    let reach = robot.reach();
     let mut masses = Vec::new();
     for (i, j) in raw.joint.iter().enumerate() {
         let what = format!("joint {}", i + 1);
         masses.push(match (&j.mass, &j.com) {
-            (Some(m), c) => Some(mass_of(path, text, &what, m, c)?),
+            (Some(m), c) => Some(mass_of(path, text, &what, m, c, reach)?),
             (None, Some(c)) => {
                 return Err(at(
                     path,
@@ -160,7 +173,14 @@ pub fn read(robot: &Robot, text: &str, path: &str) -> Result<Option<ModelRecord>
         }));
     };
     let payload = match &m.payload {
-        Some(p) => Some(mass_of(path, text, "[model.payload]", &p.mass, &p.com)?),
+        Some(p) => Some(mass_of(
+            path,
+            text,
+            "[model.payload]",
+            &p.mass,
+            &p.com,
+            reach,
+        )?),
         None => None,
     };
     let spec = ModelSpec::parse(m.terms.get_ref())
@@ -168,8 +188,12 @@ pub fn read(robot: &Robot, text: &str, path: &str) -> Result<Option<ModelRecord>
     let gravity = match &m.gravity {
         None => None,
         Some(g) => {
-            let v = *g.get_ref();
-            let n = Vector3::from(v).norm();
+            let v = g.get_ref();
+            let n = if v.len() == 3 {
+                Vector3::new(v[0], v[1], v[2]).norm()
+            } else {
+                f64::NAN
+            };
             if !(n.is_finite() && n > 0.0) {
                 return Err(at(
                     path,
@@ -178,16 +202,17 @@ pub fn read(robot: &Robot, text: &str, path: &str) -> Result<Option<ModelRecord>
                     "[model] gravity must be a non-zero direction [x, y, z] in the robot base frame",
                 ));
             }
-            Some(v)
+            Some([v[0], v[1], v[2]])
         }
     };
     let ranges = match &m.ranges {
         None => None,
         Some(r) => {
-            let v = r.get_ref().clone();
+            let v = r.get_ref();
             if v.len() != robot.dof()
-                || v.iter()
-                    .any(|x| !(x[0].is_finite() && x[1].is_finite() && x[0] <= x[1]))
+                || v.iter().any(|x| {
+                    x.len() != 2 || !(x[0].is_finite() && x[1].is_finite() && x[0] <= x[1])
+                })
             {
                 return Err(at(
                     path,
@@ -199,7 +224,7 @@ pub fn read(robot: &Robot, text: &str, path: &str) -> Result<Option<ModelRecord>
                     ),
                 ));
             }
-            Some(v)
+            Some(v.iter().map(|x| [x[0], x[1]]).collect::<Vec<[f64; 2]>>())
         }
     };
     let mut coefficients = BTreeMap::new();
@@ -237,10 +262,39 @@ pub fn read(robot: &Robot, text: &str, path: &str) -> Result<Option<ModelRecord>
                 format!("[model.coefficients] {name} must be a finite number"),
             ));
         }
-        if !built
+        let term = built
             .as_ref()
-            .is_some_and(|b| b.terms.iter().any(|t| t.name == name))
-        {
+            .and_then(|b| b.terms.iter().find(|t| t.name == name));
+        if let Some(t) = term {
+            // A joint correction beyond 1e4 turns (or 1e6 reaches) per unit of its basis (a
+            // torque in N m, a map's unit value) is a unit or copy mistake; it would make every
+            // tool point infinite.
+            let bound = match t.quantity {
+                crate::units::Quantity::Angle => 1e4 * std::f64::consts::TAU,
+                crate::units::Quantity::Length => {
+                    crate::measure::plausibility::MAX_REACHES * reach.max(1.0)
+                }
+            };
+            if robot.units.to_internal(t.quantity, x).abs() > bound {
+                return Err(at(
+                    path,
+                    text,
+                    v.span(),
+                    format!(
+                        "[model.coefficients] {name} = {} is beyond {} per unit of its basis: correct the value (file units: the angle or length unit, per N m for compliances and tilts)",
+                        crate::io::fmt_num(x),
+                        match t.quantity {
+                            crate::units::Quantity::Angle => "1e4 turns".to_string(),
+                            crate::units::Quantity::Length => format!(
+                                "{} robot reaches",
+                                crate::measure::plausibility::MAX_REACHES
+                            ),
+                        }
+                    ),
+                ));
+            }
+        }
+        if term.is_none() {
             return Err(at(
                 path,
                 text,

@@ -4,6 +4,11 @@
 
 use std::f64::consts::TAU;
 
+/// The most knot intervals a spline may have on one joint: 0.18 deg knots over a full turn, far
+/// finer than any joint-error map needs (the finest the ladder tries is 2 deg); more is a
+/// spacing given in the wrong unit, and would not fit in memory.
+pub const MAX_INTERVALS: usize = 2000;
+
 /// The knots of a uniform cubic B-spline over one joint's range.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Knots {

@@ -143,7 +143,10 @@ pub fn select_with_terms(
             None => vec!["default".to_string()],
         },
     };
-    let mut chosen: Vec<String> = Vec::new();
+    // A set: a wide model (thousands of spline coefficients) must not make this quadratic. The
+    // order given does not matter (chain order below).
+    let mut chosen: std::collections::HashSet<String> = std::collections::HashSet::new();
+    let known: std::collections::HashSet<&str> = names.iter().map(String::as_str).collect();
     for raw in &entries {
         let e = raw.trim();
         if e.is_empty() {
@@ -155,6 +158,12 @@ pub fn select_with_terms(
         };
         let hits = if pat == "default" {
             defaults.clone()
+        } else if !pat.contains(['*', '?']) && pat != "all" {
+            if known.contains(pat) {
+                vec![pat.to_string()]
+            } else {
+                Vec::new()
+            }
         } else {
             expand_pattern(pat, &names)
         };
@@ -166,9 +175,9 @@ pub fn select_with_terms(
         }
         for h in hits {
             if remove {
-                chosen.retain(|c| c != &h);
-            } else if !chosen.contains(&h) {
-                chosen.push(h);
+                chosen.remove(&h);
+            } else {
+                chosen.insert(h);
             }
         }
     }
