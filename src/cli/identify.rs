@@ -746,7 +746,7 @@ impl Observer for SearchBar {
 /// A progress bar on stderr for the model ladder.
 fn ladder_bar() -> crate::identify::ladder::ProgressFn {
     let bar = indicatif::ProgressBar::new(0).with_style(
-        indicatif::ProgressStyle::with_template("model ladder [{bar:20}] {pos}/{len} {msg}")
+        indicatif::ProgressStyle::with_template("model ladder [{bar:20}] {pos}/{len} {wide_msg}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     crate::identify::ladder::ProgressFn(std::sync::Arc::new(move |i, n, name: &str| {

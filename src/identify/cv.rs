@@ -494,7 +494,7 @@ fn held_out_errors(
 }
 
 /// What one fold gives: its label, training size, parameters, errors and range flags.
-type FoldResult = (Fold, Vec<f64>, Vec<bool>);
+pub(crate) type FoldResult = (Fold, Vec<f64>, Vec<bool>);
 
 /// Which fold each row is in and how the folds were made.
 #[derive(Debug, Clone, PartialEq)]
@@ -545,7 +545,7 @@ pub struct Planned<'a> {
 }
 
 /// The rows of each fold of `folds`, or the error that a fold is empty.
-fn fold_members(folds: &Folds, data: &Measurements) -> Result<Vec<Vec<usize>>> {
+pub(crate) fn fold_members(folds: &Folds, data: &Measurements) -> Result<Vec<Vec<usize>>> {
     let sets = members(&folds.fold, folds.labels.len());
     if let Some(f) = sets.iter().position(|s| s.is_empty()) {
         return Err(Error::Usage(format!(
@@ -558,7 +558,7 @@ fn fold_members(folds: &Folds, data: &Measurements) -> Result<Vec<Vec<usize>>> {
 }
 
 /// Fit fold `f` of `folds` (its members `sets`) and take its held-out errors.
-fn run_fold(
+pub(crate) fn run_fold(
     spec: &dyn Fitter,
     data: &Measurements,
     meta: &LogMeta,
@@ -602,7 +602,12 @@ fn run_fold(
 }
 
 /// The estimate of `spec` with `folds` from its folds' results, in fold order.
-fn assemble(spec: &dyn Fitter, folds: &Folds, results: Vec<FoldResult>, robot: &Robot) -> Estimate {
+pub(crate) fn assemble(
+    spec: &dyn Fitter,
+    folds: &Folds,
+    results: Vec<FoldResult>,
+    robot: &Robot,
+) -> Estimate {
     let u = robot.units;
     let mut all = Vec::new();
     let (mut inside, mut out) = (Vec::new(), Vec::new());

@@ -25,6 +25,8 @@ use crate::model::{self, ModelSpec, TermSpec};
 use crate::params::ParamSet;
 use crate::robot::{JointType, Robot};
 use serde::Serialize;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Condvar, Mutex, OnceLock};
 
 /// Highest harmonic order searched (gear orders on the robots measured reach about 120).
 pub const MAX_ORDER: u32 = 120;
@@ -341,6 +343,103 @@ impl std::fmt::Debug for ProgressFn {
     }
 }
 
+/// The folds of the ladder (K-fold, then leave-campaign-out) and the rows of each fold.
+type Planned = (Vec<cv::Folds>, Vec<Vec<Vec<usize>>>);
+
+/// Closes a [`FoldPool`] when dropped.
+struct ClosePool<'p, 'a>(&'p FoldPool<'a>);
+
+impl Drop for ClosePool<'_, '_> {
+    fn drop(&mut self) {
+        self.0.close();
+    }
+}
+
+/// One fold of one rung to fit.
+struct FoldTask<'a> {
+    rung: usize,
+    scheme: usize,
+    fold: usize,
+    size: usize,
+    fitter: Arc<ModelFitter<'a>>,
+}
+
+/// What the workers share: the folds waiting, whether more may come, and the results.
+#[derive(Default)]
+struct PoolState<'a> {
+    tasks: Vec<FoldTask<'a>>,
+    closed: bool,
+    results: Vec<((usize, usize, usize), Result<cv::FoldResult>)>,
+}
+
+/// The folds of the rungs analysed so far, for the cores to fit while the next rung is analysed.
+#[derive(Default)]
+struct FoldPool<'a> {
+    state: Mutex<PoolState<'a>>,
+    ready: Condvar,
+}
+
+impl<'a> FoldPool<'a> {
+    fn lock(&self) -> std::sync::MutexGuard<'_, PoolState<'a>> {
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+    /// The `folds` folds of scheme `scheme` of rung `rung` (`size` parameters).
+    fn add(
+        &self,
+        rung: usize,
+        scheme: usize,
+        folds: usize,
+        size: usize,
+        fitter: &Arc<ModelFitter<'a>>,
+    ) {
+        let mut s = self.lock();
+        for fold in 0..folds {
+            s.tasks.push(FoldTask {
+                rung,
+                scheme,
+                fold,
+                size,
+                fitter: Arc::clone(fitter),
+            });
+        }
+        self.ready.notify_all();
+    }
+    /// The largest waiting fold (the earliest among equals), waiting for one while more may
+    /// come; `None` once the pool is closed and empty. The order changes no result.
+    fn next(&self) -> Option<FoldTask<'a>> {
+        let mut s = self.lock();
+        loop {
+            let best = s
+                .tasks
+                .iter()
+                .enumerate()
+                .max_by_key(|(_, t)| (t.size, std::cmp::Reverse((t.rung, t.scheme, t.fold))))
+                .map(|(i, _)| i);
+            if let Some(i) = best {
+                return Some(s.tasks.swap_remove(i));
+            }
+            if s.closed {
+                return None;
+            }
+            s = self.ready.wait(s).unwrap_or_else(|e| e.into_inner());
+        }
+    }
+    fn done(&self, key: (usize, usize, usize), r: Result<cv::FoldResult>) {
+        self.lock().results.push((key, r));
+    }
+    /// No more folds will come.
+    fn close(&self) {
+        self.lock().closed = true;
+        self.ready.notify_all();
+    }
+    fn into_results(self) -> Vec<((usize, usize, usize), Result<cv::FoldResult>)> {
+        self.state
+            .into_inner()
+            .unwrap_or_else(|e| e.into_inner())
+            .results
+    }
+}
+
 /// Climb the ladder on the training measurements with `k` folds: the report and the chosen spec.
 #[allow(clippy::too_many_arguments)]
 pub fn climb<'a>(
@@ -379,106 +478,216 @@ pub fn climb<'a>(
         }
     });
     let most = 3 + SPLINE_SPACINGS_DEG.len();
-    let total = most * (1 + per_rung);
-    // First every rung's identifiability analysis on the whole training split, one after the
-    // other: term coefficients a simpler rung found unidentifiable (the compliance terms' pattern
-    // is the chain's) are held in the richer rungs too, which spares their explanations. The
-    // folds of a rung free what the whole training split identifies.
-    let mut rungs: Vec<(ModelSpec, ModelFitter<'a>, usize)> = Vec::new();
-    let mut held: Vec<String> = Vec::new();
-    let mut add_rung = |spec: ModelSpec,
-                        rungs: &mut Vec<(ModelSpec, ModelFitter<'a>, usize)>|
-     -> Result<cv::Analysed> {
-        let mut f = fitter(&spec);
-        f.exclude = held.clone();
+    let done = AtomicUsize::new(0);
+    let total = AtomicUsize::new(most * (1 + per_rung));
+    let tell = |what: &str| {
         progress(
-            rungs.len(),
-            total,
-            &format!("identifiability: {}", f.name()),
-        );
-        let whole = f.analyse(train, meta)?;
-        // Spline coefficients are numbered per knot spacing, so only the others carry over.
-        held.extend(
-            whole
-                .unidentifiable
-                .iter()
-                .filter(|n| !n.contains(".spline."))
-                .cloned(),
-        );
-        let parameters = whole.identified.len();
-        f.keep = Some(whole.identified.clone());
-        rungs.push((spec, f, parameters));
-        Ok(whole)
+            done.load(Ordering::Relaxed),
+            total.load(Ordering::Relaxed),
+            what,
+        )
     };
-    add_rung(ModelSpec::geometric(), &mut rungs)?;
-    // A --cv that does not fit the data stops here, after the geometric rung, as it always has.
-    cv::plan_folds(train, meta, k, cfg)?;
-    let compliance = ModelSpec {
-        terms: vec![TermSpec::Compliance { joints: None }],
-    };
-    add_rung(compliance.clone(), &mut rungs)?;
-    // Harmonic orders from the residual of the compliance rung on the whole training split: the
-    // rung's fit of what it identifies.
-    let fitted = rungs[1].1.fit_chain(train, meta)?;
-    let (res, jj) = residuals_and_joint_jacobians(&fitted, train);
-    let orders = search_harmonics(&res, &jj, &joints, &revolute, MAX_ORDER, MAX_HARMONICS);
-    let mut with_harmonics = compliance.clone();
-    for (j, o) in orders.iter().enumerate() {
-        if !o.is_empty() {
-            with_harmonics.terms.push(TermSpec::Harmonics {
-                orders: o.clone(),
-                joints: Some(vec![j]),
-            });
-        }
-    }
-    if with_harmonics != compliance {
-        add_rung(with_harmonics.clone(), &mut rungs)?;
-    }
-    // Joints that gain from a spline, on the same residual (the harmonics model the same
-    // physics, so after them little is left to show which joints have it).
-    let gain = gaining_joints(
-        &res,
-        &jj,
-        &joints,
-        &revolute,
-        SPLINE_SPACINGS_DEG[0].to_radians(),
-        ridge,
-    );
-    if !gain.is_empty() {
-        for s in SPLINE_SPACINGS_DEG {
-            let mut spec = with_harmonics.clone();
-            spec.terms.push(TermSpec::Spline {
-                // In the robot's angle unit, rounded so that 3 deg prints as 3.
-                spacing: (robot.units.ang_out(s.to_radians()) * 1e9).round() / 1e9,
-                joints: Some(gain.clone()),
-            });
-            add_rung(spec, &mut rungs)?;
-        }
-    }
-    // Then the folds of every rung, in one pool over the cores.
-    let analysed = rungs.len();
-    let fold_total = rungs.len() * per_rung;
-    let specs: Vec<&dyn cv::Fitter> = rungs.iter().map(|r| &r.1 as &dyn cv::Fitter).collect();
-    let shown = |done: usize, _: usize, what: &str| {
-        progress(analysed + done, analysed + fold_total, what);
-    };
-    let reports = cv::cross_validate_all(&specs, train, meta, k, cfg, robot, &shown)?;
-    progress(analysed + fold_total, analysed + fold_total, "");
-    let rungs: Vec<(ModelSpec, Rung)> = rungs
-        .into_iter()
-        .zip(reports)
-        .map(|((spec, f, parameters), cv)| {
-            let model = f.name();
-            (
-                spec,
-                Rung {
-                    model,
-                    parameters,
-                    cv,
+    // The folds (K-fold, then leave-campaign-out) and the rows of each, once the geometric rung
+    // has been analysed.
+    let planned: OnceLock<Planned> = OnceLock::new();
+    let pool = FoldPool::default();
+    // The rungs' identifiability analyses on the whole training split run one after the other
+    // on this thread: term coefficients a simpler rung found unidentifiable (the compliance
+    // terms' pattern is the chain's) are held in the richer rungs too, which spares their
+    // explanations. As each rung is analysed its folds (which free what the whole training split
+    // identifies) join a pool that the other cores work through meanwhile, and this thread too
+    // once the last rung is analysed. Each fold's result depends only on its rung and rows, and
+    // they are gathered in rung and fold order, so the report is the same on any number of cores.
+    let work = || {
+        while let Some(t) = pool.next() {
+            let Some((folds, members)) = planned.get() else {
+                break;
+            };
+            let f = &folds[t.scheme];
+            let what = format!(
+                "{} {} of {}: {}",
+                match f.scheme {
+                    cv::Scheme::KFold => "fold",
+                    cv::Scheme::LeaveCampaignOut => "campaign",
                 },
-            )
-        })
-        .collect();
+                f.labels[t.fold],
+                f.labels.len(),
+                t.fitter.name()
+            );
+            tell(&what);
+            let r = cv::run_fold(
+                t.fitter.as_ref(),
+                train,
+                meta,
+                f,
+                &members[t.scheme],
+                t.fold,
+            );
+            pool.done((t.rung, t.scheme, t.fold), r);
+            done.fetch_add(1, Ordering::Relaxed);
+            tell(&what);
+        }
+    };
+    type Rungs<'f> = Vec<(ModelSpec, Arc<ModelFitter<'f>>, usize)>;
+    let chain = std::thread::scope(|scope| {
+        let work = &work;
+        for _ in 1..crate::solve::threads() {
+            scope.spawn(work);
+        }
+        // Closed however this thread leaves the scope, so the workers never wait forever.
+        let _closing = ClosePool(&pool);
+        let chain = (|| -> Result<Rungs<'a>> {
+            let mut rungs: Rungs<'a> = Vec::new();
+            let mut held: Vec<String> = Vec::new();
+            let mut add_rung = |spec: ModelSpec, rungs: &mut Rungs<'a>| -> Result<()> {
+                let mut f = fitter(&spec);
+                f.exclude = held.clone();
+                tell(&format!("identifiability: {}", f.name()));
+                let whole = f.analyse(train, meta)?;
+                done.fetch_add(1, Ordering::Relaxed);
+                // Spline coefficients are numbered per knot spacing, so only the others carry
+                // over.
+                held.extend(
+                    whole
+                        .unidentifiable
+                        .iter()
+                        .filter(|n| !n.contains(".spline."))
+                        .cloned(),
+                );
+                let parameters = whole.identified.len();
+                f.keep = Some(whole.identified);
+                let f = Arc::new(f);
+                if planned.get().is_none() {
+                    // A --cv that does not fit the data stops here, after the geometric rung,
+                    // as it always has.
+                    let folds = cv::plan_folds(train, meta, k, cfg)?;
+                    let members = folds
+                        .iter()
+                        .map(|f| cv::fold_members(f, train))
+                        .collect::<Result<Vec<_>>>()?;
+                    let _ = planned.set((folds, members));
+                }
+                if let Some((folds, _)) = planned.get() {
+                    for (scheme, fo) in folds.iter().enumerate() {
+                        pool.add(rungs.len(), scheme, fo.labels.len(), parameters, &f);
+                    }
+                }
+                rungs.push((spec, f, parameters));
+                Ok(())
+            };
+            add_rung(ModelSpec::geometric(), &mut rungs)?;
+            let compliance = ModelSpec {
+                terms: vec![TermSpec::Compliance { joints: None }],
+            };
+            add_rung(compliance.clone(), &mut rungs)?;
+            // Harmonic orders from the residual of the compliance rung on the whole training
+            // split: the rung's fit of what it identifies.
+            let fitted = rungs[1].1.fit_chain(train, meta)?;
+            let (res, jj) = residuals_and_joint_jacobians(&fitted, train);
+            let orders = search_harmonics(&res, &jj, &joints, &revolute, MAX_ORDER, MAX_HARMONICS);
+            let mut with_harmonics = compliance.clone();
+            for (j, o) in orders.iter().enumerate() {
+                if !o.is_empty() {
+                    with_harmonics.terms.push(TermSpec::Harmonics {
+                        orders: o.clone(),
+                        joints: Some(vec![j]),
+                    });
+                }
+            }
+            if with_harmonics != compliance {
+                add_rung(with_harmonics.clone(), &mut rungs)?;
+            }
+            // Joints that gain from a spline, on the same residual (the harmonics model the
+            // same physics, so after them little is left to show which joints have it).
+            let gain = gaining_joints(
+                &res,
+                &jj,
+                &joints,
+                &revolute,
+                SPLINE_SPACINGS_DEG[0].to_radians(),
+                ridge,
+            );
+            if !gain.is_empty() {
+                for s in SPLINE_SPACINGS_DEG {
+                    let mut spec = with_harmonics.clone();
+                    spec.terms.push(TermSpec::Spline {
+                        // In the robot's angle unit, rounded so that 3 deg prints as 3.
+                        spacing: (robot.units.ang_out(s.to_radians()) * 1e9).round() / 1e9,
+                        joints: Some(gain.clone()),
+                    });
+                    add_rung(spec, &mut rungs)?;
+                }
+            }
+            Ok(rungs)
+        })();
+        if let Ok(r) = &chain {
+            total.store(r.len() * (1 + per_rung), Ordering::Relaxed);
+        }
+        pool.close();
+        work();
+        chain
+    });
+    let n = done.load(Ordering::Relaxed);
+    progress(n, n, "");
+    // The first error in the order the ladder used to meet them climbing one rung at a time
+    // (a rung's analysis, then its folds): a fold of a rung analysed before the failing step,
+    // else that step's own.
+    let mut results = pool.into_results();
+    results.sort_by_key(|r| r.0);
+    let mut by_task = Vec::with_capacity(results.len());
+    let mut first_fold_error = None;
+    for (key, r) in results {
+        match r {
+            Ok(v) => by_task.push((key, v)),
+            Err(e) => {
+                first_fold_error.get_or_insert(e);
+            }
+        }
+    }
+    if let Some(e) = first_fold_error {
+        return Err(e);
+    }
+    let rungs = chain?;
+    let Some((folds, _)) = planned.get() else {
+        return Err(crate::error::Error::Failed(
+            "the model ladder planned no folds".into(),
+        ));
+    };
+    let mut by_task = by_task.into_iter().peekable();
+    let mut out: Vec<(ModelSpec, Rung)> = Vec::with_capacity(rungs.len());
+    for (r, (spec, f, parameters)) in rungs.into_iter().enumerate() {
+        let mut estimates = Vec::new();
+        for (scheme, fo) in folds.iter().enumerate() {
+            let mut got = Vec::new();
+            while let Some(((_, _, _), v)) = by_task.next_if(|t| t.0 .0 == r && t.0 .1 == scheme) {
+                got.push(v);
+            }
+            if got.len() != fo.labels.len() {
+                return Err(crate::error::Error::Failed(
+                    "a cross-validation fold of the model ladder was not fitted".into(),
+                ));
+            }
+            estimates.push(cv::assemble(f.as_ref(), fo, got, robot));
+        }
+        let mut estimates = estimates.into_iter();
+        let Some(k_fold) = estimates.next() else {
+            return Err(crate::error::Error::Failed(
+                "the model ladder planned no folds".into(),
+            ));
+        };
+        out.push((
+            spec,
+            Rung {
+                model: f.name(),
+                parameters,
+                cv: CvReport {
+                    k_fold,
+                    leave_campaign_out: estimates.next(),
+                },
+            },
+        ));
+    }
+    let rungs = out;
     let scored: Vec<Rung> = rungs.iter().map(|r| r.1.clone()).collect();
     let (chosen, judged_on, note) = choose(&scored);
     let spec = rungs[chosen].0.clone();

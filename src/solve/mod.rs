@@ -144,16 +144,18 @@ pub fn normal_equations(problem: &dyn Problem, x: &[f64]) -> Normal {
             // rank updates. Either way every sum adds the same non-zero products in the same
             // row order, so the result is the dense one to the bit.
             if jac.iter().filter(|v| **v != 0.0).count() * 2 < jac.len() {
-                for (k, &rk) in r.iter().enumerate() {
-                    let row = &jac[k * n..(k + 1) * n];
-                    nz.clear();
-                    nz.extend((0..n).filter(|&a| row[a] != 0.0));
-                    for (i, &a) in nz.iter().enumerate() {
-                        let ja = row[a];
-                        jtr[a] += ja * rk;
-                        let dst = &mut jtj[a * n..(a + 1) * n];
-                        for &b in &nz[i..] {
-                            dst[b] += ja * row[b];
+                if !accumulate_sparse(&mut jtj, &mut jtr, n, r, jac, &mut nz) {
+                    for (k, &rk) in r.iter().enumerate() {
+                        let row = &jac[k * n..(k + 1) * n];
+                        nz.clear();
+                        nz.extend((0..n).filter(|&a| row[a] != 0.0));
+                        for (i, &a) in nz.iter().enumerate() {
+                            let ja = row[a];
+                            jtr[a] += ja * rk;
+                            let dst = &mut jtj[a * n..(a + 1) * n];
+                            for &b in &nz[i..] {
+                                dst[b] += ja * row[b];
+                            }
                         }
                     }
                 }
@@ -266,6 +268,138 @@ fn accumulate_rows(jtj: &mut [f64], jtr: &mut [f64], n: usize, r: &[f64], jac: &
     }
 }
 
+/// Add a sparse block's rows to the upper triangle of `J^T J` and to `J^T r`, over the union
+/// of the rows' non-zero columns taken as contiguous runs, so the inner loops are contiguous
+/// like [`accumulate`]'s. Returns false (and adds nothing) when the block holds a value that is
+/// not finite, for the caller's row-at-a-time loop.
+///
+/// The same bytes as that loop: every entry receives the products of the rows in row order, and
+/// the extra products a union brings are zeros, which leave a sum unchanged (`v + 0 = v`, and a
+/// sum that starts at `+0` is never `-0`: round to nearest gives `+0` for an exact zero sum).
+fn accumulate_sparse(
+    jtj: &mut [f64],
+    jtr: &mut [f64],
+    n: usize,
+    r: &[f64],
+    jac: &[f64],
+    nz: &mut Vec<usize>,
+) -> bool {
+    // Which columns are non-zero in some row (marked 1), and whether every value is finite.
+    nz.clear();
+    nz.resize(n, 0);
+    let mut finite = true;
+    for row in jac.chunks(n) {
+        for (m, &v) in nz.iter_mut().zip(row) {
+            *m |= (v != 0.0) as usize;
+            finite &= v.is_finite();
+        }
+    }
+    if !finite {
+        return false;
+    }
+    // Contiguous runs of the union: [start, end).
+    let mut runs: Vec<(usize, usize)> = Vec::new();
+    for a in (0..n).filter(|&a| nz[a] != 0) {
+        match runs.last_mut() {
+            Some(last) if last.1 == a => last.1 = a + 1,
+            _ => runs.push((a, a + 1)),
+        }
+    }
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor supports AVX2, checked just above.
+        unsafe { accumulate_runs_avx2(jtj, jtr, n, r, jac, &runs) };
+        return true;
+    }
+    accumulate_runs(jtj, jtr, n, r, jac, &runs);
+    true
+}
+
+/// [`accumulate_runs`] compiled for AVX2 (the caller checks the processor has it): separate
+/// multiplies and adds, so the same bytes as without it.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn accumulate_runs_avx2(
+    jtj: &mut [f64],
+    jtr: &mut [f64],
+    n: usize,
+    r: &[f64],
+    jac: &[f64],
+    runs: &[(usize, usize)],
+) {
+    accumulate_runs(jtj, jtr, n, r, jac, runs);
+}
+
+/// The loops of [`accumulate_sparse`]: for each non-zero column `a`, the rows (three at a time,
+/// in order) times their entries over the runs from `a` on.
+#[inline(always)]
+fn accumulate_runs(
+    jtj: &mut [f64],
+    jtr: &mut [f64],
+    n: usize,
+    r: &[f64],
+    jac: &[f64],
+    runs: &[(usize, usize)],
+) {
+    for (rc, jc) in r.chunks(3).zip(jac.chunks(3 * n)) {
+        for (ri, &(s0, e0)) in runs.iter().enumerate() {
+            for a in s0..e0 {
+                let mut f = [0.0; 3];
+                let mut rows: [&[f64]; 3] = [&[]; 3];
+                let mut c = 0;
+                for (k, &rk) in rc.iter().enumerate() {
+                    let row = &jc[k * n..(k + 1) * n];
+                    let ja = row[a];
+                    if ja != 0.0 {
+                        jtr[a] += ja * rk;
+                        f[c] = ja;
+                        rows[c] = row;
+                        c += 1;
+                    }
+                }
+                if c == 0 {
+                    continue;
+                }
+                let dst = &mut jtj[a * n..(a + 1) * n];
+                for (k, &(s, e)) in runs[ri..].iter().enumerate() {
+                    let s = if k == 0 { a } else { s };
+                    let d = &mut dst[s..e];
+                    match c {
+                        1 => {
+                            for (d, x) in d.iter_mut().zip(&rows[0][s..e]) {
+                                *d += f[0] * x;
+                            }
+                        }
+                        2 => {
+                            for ((d, x), y) in d.iter_mut().zip(&rows[0][s..e]).zip(&rows[1][s..e])
+                            {
+                                let mut v = *d;
+                                v += f[0] * x;
+                                v += f[1] * y;
+                                *d = v;
+                            }
+                        }
+                        _ => {
+                            for (((d, x), y), z) in d
+                                .iter_mut()
+                                .zip(&rows[0][s..e])
+                                .zip(&rows[1][s..e])
+                                .zip(&rows[2][s..e])
+                            {
+                                let mut v = *d;
+                                v += f[0] * x;
+                                v += f[1] * y;
+                                v += f[2] * z;
+                                *d = v;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// Sum of squared residuals at `x` (no Jacobian), on all cores; the same on every machine
 /// ([`map_chunks`]).
 pub fn sum_of_squares(problem: &dyn Problem, x: &[f64]) -> f64 {
@@ -358,6 +492,67 @@ mod tests {
         assert_eq!(bits(&jtj), bits(&jtj1));
         assert_eq!(bits(&jtr), bits(&jtr1));
         assert!(jtj.iter().any(|&v| v != 0.0));
+    }
+
+    #[test]
+    fn sparse_accumulation_is_the_same_bytes_as_one_row_at_a_time() {
+        // Sparse blocks of 3 and 6 rows (a few runs of non-zero columns, rows that differ in
+        // their zeros), with negative zeros and tiny values among the non-zeros.
+        let n = 40;
+        let mut seed = 11u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            seed
+        };
+        let (mut jtj, mut jtr) = (vec![0.0; n * n], vec![0.0; n]);
+        let (mut jtj1, mut jtr1) = (jtj.clone(), jtr.clone());
+        let mut nz = Vec::new();
+        for block in 0..80 {
+            let rows = if block % 2 == 0 { 3 } else { 6 };
+            let mut jac = vec![0.0; rows * n];
+            let r: Vec<f64> = (0..rows)
+                .map(|_| (next() >> 11) as f64 / (1u64 << 53) as f64 - 0.5)
+                .collect();
+            let starts = [next() as usize % 8, 10 + next() as usize % 20, 36];
+            for k in 0..rows {
+                for &s0 in &starts {
+                    for a in s0..(s0 + 4).min(n) {
+                        let u = next();
+                        jac[k * n + a] = match u % 9 {
+                            0 => 0.0,
+                            1 => -0.0,
+                            2 => ((u >> 11) as f64) * 1e-320,
+                            _ => {
+                                ((u >> 11) as f64 / (1u64 << 53) as f64 - 0.5)
+                                    * 10f64.powi((u % 11) as i32 - 5)
+                            }
+                        };
+                    }
+                }
+            }
+            assert!(accumulate_sparse(&mut jtj, &mut jtr, n, &r, &jac, &mut nz));
+            for (k, &rk) in r.iter().enumerate() {
+                let row = &jac[k * n..(k + 1) * n];
+                for a in (0..n).filter(|&a| row[a] != 0.0) {
+                    jtr1[a] += row[a] * rk;
+                    for b in (a..n).filter(|&b| row[b] != 0.0) {
+                        jtj1[a * n + b] += row[a] * row[b];
+                    }
+                }
+            }
+        }
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&jtj), bits(&jtj1));
+        assert_eq!(bits(&jtr), bits(&jtr1));
+        assert!(jtj.iter().filter(|&&v| v != 0.0).count() > n);
+        // A block with a value that is not finite is left to the caller.
+        let mut jac = vec![0.0; 3 * n];
+        jac[5] = f64::INFINITY;
+        assert!(!accumulate_sparse(
+            &mut jtj, &mut jtr, n, &[1.0; 3], &jac, &mut nz
+        ));
     }
 
     #[test]

@@ -1,0 +1,180 @@
+//! `identify --model auto` (the whole cross-validated model ladder, issue #18) and a fixed model
+//! with maps on a simulated UR10-like set of 2,000 points, against a plain geometric fit of the
+//! same points.
+//!
+//! `cargo bench --bench ladder` prints, for each fit, the median process CPU time and wall time
+//! of `run::identify` (the library pipeline, no CSV parsing or output files), and two ratios:
+//! to the plain geometric fit of the same points (the physical reference: the same data, the
+//! chain alone), and to the previous release's figure recorded in docs/models.md for a real set
+//! of that size (`--model auto` on a random 20 % of the UR10 ipa series A, 2,382 points:
+//! 24.6 CPU s, whole CLI process, loaded machine). Issue #18 asks for the ladder on 2,000
+//! points in under 10 s on 2 cores and a fixed model in well under a second.
+//!
+//! The truth: robots/ur10.toml with geometric errors, an unknown measurement frame, joint-angle
+//! errors of gear orders on joints 1-3 (tens of arcseconds) and a gravity deflection of joints
+//! 2 and 3, measured with 0.02 mm noise, at joints drawn uniformly over the ranges of the UR10
+//! series A (so the splines have as many coefficients as on that real set).
+
+mod common;
+
+use common::process_cpu_ns;
+use kincal::identify::run::{self, Config, Measurements};
+use kincal::measure::logs::LogMeta;
+use kincal::measure::Points;
+use kincal::model::{ErrorModel, ModelSpec};
+use kincal::params;
+use kincal::robot::Robot;
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, Normal};
+use std::hint::black_box;
+use std::time::Instant;
+
+/// The previous release's CPU seconds for `--model auto` on 2,382 real UR10 points
+/// (docs/models.md, issue #18).
+const PREVIOUS_LADDER_CPU_S: f64 = 24.6;
+
+/// The fixed model timed: the terms the ladder chose on the UR10 series A.
+const FIXED: &str = "geometric+compliance+harmonics:8,17,23,25@1+harmonics:6,10,14,17,24,29@2+harmonics:8,17@3+spline:2@1-3";
+
+/// Joint ranges (deg) of the UR10 ipa series A.
+const RANGES_DEG: [[f64; 2]; 6] = [
+    [-177.6, 33.9],
+    [-171.2, 6.1],
+    [-135.9, 118.8],
+    [-179.7, 171.9],
+    [-133.9, 127.5],
+    [-180.0, 179.9],
+];
+
+/// Median (CPU s, wall s) of `samples` runs of `f`.
+fn median(samples: usize, mut f: impl FnMut()) -> (f64, f64) {
+    let mut cpu = Vec::new();
+    let mut wall = Vec::new();
+    for _ in 0..samples {
+        let (c, w) = (process_cpu_ns(), Instant::now());
+        f();
+        cpu.push((process_cpu_ns() - c) * 1e-9);
+        wall.push(w.elapsed().as_secs_f64());
+    }
+    cpu.sort_by(f64::total_cmp);
+    wall.sort_by(f64::total_cmp);
+    (cpu[samples / 2], wall[samples / 2])
+}
+
+fn setup(n: usize) -> (Robot, params::ParamSet, Measurements, LogMeta) {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/ur10.toml");
+    let nominal = Robot::from_file(&path).unwrap();
+    let set = params::select(&nominal, None, "bench").unwrap();
+    let mut truth = nominal
+        .with_errors([
+            ("a2", 0.5),
+            ("a3", -0.4),
+            ("d4", 0.3),
+            ("alpha2", 0.02),
+            ("theta3", -0.03),
+            ("tool.z", 0.4),
+        ])
+        .unwrap();
+    truth.base = [2100.0, -380.0, 450.0, 0.8, -1.2, 95.0];
+    let chain = truth.chain();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(18);
+    let nd = Normal::new(0.0, 0.02).unwrap();
+    let arcsec = (1.0f64 / 3600.0).to_radians();
+    let mut pts = Points::new(6);
+    for _ in 0..n {
+        let q: Vec<f64> = RANGES_DEG
+            .iter()
+            .map(|r| rng.gen_range(r[0].to_radians()..=r[1].to_radians()))
+            .collect();
+        let mut qe = q.clone();
+        qe[0] += arcsec * (40.0 * (8.0 * q[0]).sin() + 25.0 * (17.0 * q[0]).cos());
+        qe[1] += arcsec * (60.0 * (17.0 * q[1]).sin() + 30.0 * (6.0 * q[1] + 0.4).sin())
+            + 5e-5 * (q[1]).cos();
+        qe[2] += arcsec * (35.0 * (8.0 * q[2]).cos() + 20.0 * (23.0 * q[2]).sin())
+            + 3e-5 * (q[1] + q[2]).cos();
+        let p = chain.fk(&qe).p
+            + Vector3::new(
+                nd.sample(&mut rng),
+                nd.sample(&mut rng),
+                nd.sample(&mut rng),
+            );
+        pts.push(&q, p);
+    }
+    let meta = LogMeta {
+        source: "bench".into(),
+        lines: (2..n as u64 + 2).collect(),
+        ..Default::default()
+    };
+    (nominal, set, Measurements::Points(pts), meta)
+}
+
+fn main() {
+    let n = 2000;
+    let (robot, set, data, meta) = setup(n);
+    let samples: usize = std::env::args()
+        .skip(1)
+        .find_map(|a| a.parse().ok())
+        .unwrap_or(3);
+    let fit = |set: &params::ParamSet, cfg: &Config| {
+        let out = run::identify(&robot, set, &data, &meta, cfg).unwrap();
+        assert!(out.converged());
+        black_box(out.report.fit.rms_after);
+        out
+    };
+    // The plain geometric fit: the physical reference.
+    let geometric = Config::default();
+    let (geo_cpu, geo_wall) = median(samples, || {
+        fit(&set, &geometric);
+    });
+    // A fixed model with maps.
+    let spec = ModelSpec::parse(FIXED).unwrap();
+    let em = ErrorModel::for_data(&robot, &spec, &data).unwrap();
+    let fixed_set = params::select_with_terms(&robot, &em.params(), None, "bench").unwrap();
+    let fixed = Config {
+        model: Some(em),
+        ..Config::default()
+    };
+    let mut fixed_params = 0;
+    let (fix_cpu, fix_wall) = median(samples, || {
+        fixed_params = fit(&fixed_set, &fixed).report.parameters.len();
+    });
+    // The whole ladder, 5-fold.
+    let auto = Config {
+        auto_model: true,
+        cv: Some(5),
+        ..Config::default()
+    };
+    let mut chosen = String::new();
+    let (lad_cpu, lad_wall) = median(samples, || {
+        let out = fit(&set, &auto);
+        chosen = out.report.ladder.as_ref().map_or(String::new(), |l| {
+            format!("{} ({} parameters)", l.model, l.rungs[l.chosen].parameters)
+        });
+    });
+    println!(
+        "{n} simulated UR10-like points, median of {samples} runs, {} threads",
+        kincal::solve::threads()
+    );
+    println!(
+        "{:<24} {:>8} {:>8} {:>12} {:>14}",
+        "fit", "CPU s", "wall s", "/geometric", "/prev. release"
+    );
+    println!(
+        "{:<24} {geo_cpu:8.3} {geo_wall:8.3} {:>12} {:>14}",
+        "geometric", "1.0", "-"
+    );
+    println!(
+        "{:<24} {fix_cpu:8.3} {fix_wall:8.3} {:12.1} {:>14}",
+        format!("fixed, {fixed_params} parameters"),
+        fix_cpu / geo_cpu,
+        "-"
+    );
+    println!(
+        "{:<24} {lad_cpu:8.3} {lad_wall:8.3} {:12.1} {:14.2}",
+        "--model auto, 5-fold",
+        lad_cpu / geo_cpu,
+        lad_cpu / PREVIOUS_LADDER_CPU_S
+    );
+    println!("chosen: {chosen}");
+}
