@@ -3,10 +3,11 @@
 use super::logargs::LogArgs;
 use crate::error::{Error, Result};
 use crate::evaluate::{
-    self, check_calibrated, plot, read_log, report, BaseMode, Evaluation, Kind, Measured, ModelSpec,
+    self, check_calibrated, plot, read_log, report, BaseMode, Evaluation, Measured, ModelSpec,
 };
 use crate::io::{Input, Output, OutputTarget};
 use crate::measure::planes::{touches_from_table, Planes};
+use crate::measure::MeasureKind;
 use crate::robot::Robot;
 use clap::Args;
 use std::path::PathBuf;
@@ -209,7 +210,7 @@ pub fn run(a: EvaluateArgs) -> Result<()> {
     let (table, kind) = read_log(&input, &nominal, &format)?;
     let mut iso = None;
     let eval = match kind {
-        Kind::Points | Kind::Poses => {
+        MeasureKind::Points | MeasureKind::Poses => {
             if let Some(pf) = &a.planes {
                 return Err(Error::Usage(format!(
                     "--planes {} is for touch logs, and {} has no 'plane' column",
@@ -225,6 +226,15 @@ pub fn run(a: EvaluateArgs) -> Result<()> {
                 for w in crate::model::record::range_warnings(robot, &kin, &data.q, &table.source) {
                     crate::io::diag::warn(&w);
                 }
+            }
+            let last = calibrated.as_ref().unwrap_or(&nominal);
+            let kin = crate::model::record::kinematics(last);
+            if let Some(w) = crate::measure::payload::unused_warning(
+                !data.payload.is_empty(),
+                kin.model.as_ref(),
+                &table.source,
+            ) {
+                crate::io::diag::warn(&w);
             }
             let mut models = vec![ModelSpec {
                 label: "nominal",
@@ -258,7 +268,7 @@ pub fn run(a: EvaluateArgs) -> Result<()> {
             }
             Evaluation::Points(r)
         }
-        Kind::Touches => {
+        MeasureKind::Planes => {
             let Some(pf) = &a.planes else {
                 return Err(Error::Usage(format!(
                     "{} is a touch log (it has a 'plane' column): give the plane file with --planes",

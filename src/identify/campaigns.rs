@@ -9,12 +9,13 @@
 //! measurements ([`Framed`]). The first campaign's frame stays where the registration put it,
 //! which fixes the gauge (moving every frame together is what the base parameters do).
 
-use super::run::{self, BaseMode, Config, Measurements, Outcome};
+use super::run::{self, BaseMode, Config, Outcome};
 use super::solver::{self, SolverKind};
 use super::{BlockSink, Problem};
 use crate::error::{Error, Location, Result};
 use crate::kinematics::{register, rotation_vector, Frame};
 use crate::measure::logs::LogMeta;
+use crate::measure::Measurements;
 use crate::params::ParamSet;
 use crate::robot::{ParamGroup, Robot};
 use nalgebra::Vector3;
@@ -167,6 +168,10 @@ impl Problem for Framed<'_> {
                 }
                 sink(i, &r2[..rows], &jac2[..if want_jac { rows * n } else { 0 }]);
             });
+    }
+    fn magnitude(&self) -> f64 {
+        // A moved point `R p + t` rounds like `p` and a translation of about its size.
+        2.0 * self.inner.magnitude()
     }
 }
 
@@ -399,6 +404,7 @@ mod tests {
                 dof: 6,
                 q: poses.q.clone(),
                 p: poses.p.clone(),
+                payload: Vec::new(),
             }),
             Measurements::Poses(poses.clone()),
         ] {

@@ -25,11 +25,12 @@
 //! [`FittedModel`] that predicts the tool frame for joints". [`ModelFitter`] is kincal's
 //! model, the chain with or without error-model terms ([`crate::model`]).
 
-use super::run::{self, BaseMode, Config, Measurements};
+use super::run::{self, BaseMode, Config};
 use super::threads;
 use crate::error::{Error, Result};
 use crate::kinematics::{register, Chain, Frame};
 use crate::measure::logs::LogMeta;
+use crate::measure::Measurements;
 use crate::model::{ErrorModel, ModelSpec};
 use crate::params::ParamSet;
 use crate::robot::{ParamGroup, Robot};
@@ -46,8 +47,9 @@ use std::sync::Mutex;
 pub trait FittedModel: Send + Sync {
     /// Number of identified parameters.
     fn parameters(&self) -> usize;
-    /// The predicted tool frame at joints `q`.
-    fn tool_frame(&self, q: &[f64]) -> Frame;
+    /// The predicted tool frame at joints `q` with the row's payload (`None`: the robot
+    /// file's).
+    fn tool_frame(&self, q: &[f64], payload: Option<&crate::model::compliance::Payload>) -> Frame;
 }
 
 /// A model to fit: the terms and how they are fitted.
@@ -105,9 +107,9 @@ impl FittedModel for FittedChain {
     fn parameters(&self) -> usize {
         self.parameters
     }
-    fn tool_frame(&self, q: &[f64]) -> Frame {
+    fn tool_frame(&self, q: &[f64], payload: Option<&crate::model::compliance::Payload>) -> Frame {
         match &self.model {
-            Some(m) => m.fk(&self.chain, q),
+            Some(m) => m.fk_with(&self.chain, q, payload),
             None => self.chain.fk(q),
         }
     }
@@ -467,7 +469,7 @@ fn held_out_errors(
     hi: &[f64],
 ) -> (Vec<f64>, Vec<bool>) {
     let mut pred: Vec<Vector3<f64>> = (0..test.len())
-        .map(|i| model.tool_frame(test.joints(i)).p)
+        .map(|i| model.tool_frame(test.joints(i), test.payload(i)).p)
         .collect();
     let meas: Vec<Vector3<f64>> = (0..test.len()).map(|i| test.position(i)).collect();
     if refit_frame {
@@ -900,6 +902,10 @@ pub fn concat(parts: &[Measurements]) -> Option<Measurements> {
                 out.q.extend_from_slice(&p.q);
                 out.p.extend_from_slice(&p.p);
             }
+            out.payload = crate::measure::points::concat_payload(parts.iter().map(|m| match m {
+                Measurements::Points(p) => (p.len(), p.payload.as_slice()),
+                Measurements::Poses(p) => (p.len(), p.payload.as_slice()),
+            }));
             Some(Measurements::Points(out))
         }
         Measurements::Poses(p0) => {
@@ -912,6 +918,10 @@ pub fn concat(parts: &[Measurements]) -> Option<Measurements> {
                 out.p.extend_from_slice(&p.p);
                 out.r.extend_from_slice(&p.r);
             }
+            out.payload = crate::measure::points::concat_payload(parts.iter().map(|m| match m {
+                Measurements::Points(p) => (p.len(), p.payload.as_slice()),
+                Measurements::Poses(p) => (p.len(), p.payload.as_slice()),
+            }));
             Some(Measurements::Poses(out))
         }
     }

@@ -17,10 +17,11 @@
 //! rung on every fold.
 
 use super::cv::{self, CvReport, FittedChain, Fitter, ModelFitter};
-use super::run::{Config, Measurements};
+use super::run::Config;
 use crate::error::Result;
 use crate::kinematics::Twist;
 use crate::measure::logs::LogMeta;
+use crate::measure::Measurements;
 use crate::model::{self, ModelSpec, TermSpec};
 use crate::params::ParamSet;
 use crate::robot::{JointType, Robot};
@@ -50,7 +51,7 @@ fn residuals_and_joint_jacobians(
     let mut jj = Vec::with_capacity(data.len());
     for i in 0..data.len() {
         let qe = match &fitted.model {
-            Some(m) => m.effective(data.joints(i)),
+            Some(m) => m.effective_with(data.joints(i), data.payload(i)),
             None => data.joints(i).to_vec(),
         };
         let f = fitted.chain.joint_jacobian(&qe, &mut tw);

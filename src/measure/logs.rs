@@ -1,7 +1,7 @@
 //! Reading point and pose logs (SPEC.md "Logs"): joints `q1..qN` plus `x, y, z` (and `rx, ry, rz`
 //! for poses), with the optional `id`, `set` and `region` columns kept for reports.
 
-use super::{Points, Poses};
+use super::{MeasureKind, Points, Poses};
 use crate::error::{Error, Location, Result};
 use crate::io::{csvlog::joint_names, read_table, Input, LogFormat, Table, TableSpec};
 use crate::kinematics::rpy_matrix;
@@ -139,22 +139,15 @@ impl LogMeta {
     }
 }
 
-/// The kind of measurement a log holds, from its columns.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum LogKind {
-    /// `x, y, z`.
-    Points,
-    /// `x, y, z, rx, ry, rz`.
-    Poses,
-}
-
 fn spec(robot: &Robot, pose: bool) -> TableSpec {
     let mut req = joint_names(robot.dof());
     req.extend(["x", "y", "z"].map(String::from));
     if pose {
         req.extend(["rx", "ry", "rz"].map(String::from));
     }
-    TableSpec::required(&req).text(&["id", "set", "region", "campaign"])
+    TableSpec::required(&req)
+        .optional(&super::payload::PAYLOAD_COLUMNS)
+        .text(&["id", "set", "region", "campaign"])
 }
 
 /// Check that the log's joint columns match the robot.
@@ -201,7 +194,7 @@ pub fn meta(table: &Table) -> Result<LogMeta> {
 }
 
 /// Read a whole log as a table with the columns a point or pose log may have.
-pub fn read_log_table(input: &Input, robot: &Robot) -> Result<(Table, LogKind)> {
+pub fn read_log_table(input: &Input, robot: &Robot) -> Result<(Table, MeasureKind)> {
     read_log_table_with(input, robot, &LogFormat::default())
 }
 
@@ -210,10 +203,10 @@ pub fn read_log_table_with(
     input: &Input,
     robot: &Robot,
     format: &LogFormat,
-) -> Result<(Table, LogKind)> {
+) -> Result<(Table, MeasureKind)> {
     // Read with the optional orientation columns, then decide.
     let mut s = spec(robot, false).with_format(format, robot);
-    s.optional = ["rx", "ry", "rz"].map(String::from).to_vec();
+    s.optional.extend(["rx", "ry", "rz"].map(String::from));
     let table = read_table(input, &s).map_err(|e| match e {
         Error::Input { location, message } if message.starts_with("missing column 'q") => {
             Error::input(
@@ -233,8 +226,8 @@ pub fn read_log_table_with(
         .filter(|c| table.get(c).is_some())
         .count();
     let kind = match has_rot {
-        0 => LogKind::Points,
-        3 => LogKind::Poses,
+        0 => MeasureKind::Points,
+        3 => MeasureKind::Poses,
         _ => {
             return Err(Error::input(
                 Location::line(&table.source, 1),
@@ -268,7 +261,45 @@ pub fn points_from_table(table: &Table, robot: &Robot) -> Result<(Points, LogMet
             Vector3::new(u.len_in(x[i]), u.len_in(y[i]), u.len_in(z[i])),
         );
     }
+    pts.payload = super::payload::payload_column(table, robot)?;
     Ok((pts, meta(table)?))
+}
+
+/// [`points_from_table`] for a table whose `id`, `region` and `campaign` columns are not needed
+/// afterwards: they are moved into the [`LogMeta`] instead of copied (a million ids are about
+/// 50 MB), and are gone from `table`.
+pub fn points_taking_text(table: &mut Table, robot: &Robot) -> Result<(Points, LogMeta)> {
+    let moved = take_plain_text(table);
+    let (pts, mut meta) = points_from_table(table, robot)?;
+    give_plain_text(&mut meta, moved);
+    Ok((pts, meta))
+}
+
+/// [`poses_from_table`], moving the text columns as [`points_taking_text`] does.
+pub fn poses_taking_text(table: &mut Table, robot: &Robot) -> Result<(Poses, LogMeta)> {
+    let moved = take_plain_text(table);
+    let (poses, mut meta) = poses_from_table(table, robot)?;
+    give_plain_text(&mut meta, moved);
+    Ok((poses, meta))
+}
+
+/// The text columns [`meta`] copies as they are (the `set` column is parsed, so it stays).
+fn take_plain_text(table: &mut Table) -> Vec<(String, Vec<String>)> {
+    ["id", "region", "campaign"]
+        .iter()
+        .filter_map(|c| table.text.remove_entry(*c))
+        .collect()
+}
+
+/// Put the columns of [`take_plain_text`] where [`meta`] would have copied them.
+fn give_plain_text(meta: &mut LogMeta, moved: Vec<(String, Vec<String>)>) {
+    for (c, v) in moved {
+        match c.as_str() {
+            "id" => meta.ids = Some(v),
+            "region" => meta.regions = Some(v),
+            _ => meta.campaigns = Some(v),
+        }
+    }
 }
 
 /// The poses of a table read by [`read_log_table`].
@@ -285,6 +316,7 @@ pub fn poses_from_table(table: &Table, robot: &Robot) -> Result<(Poses, LogMeta)
             q: pts.q,
             p: pts.p,
             r,
+            payload: pts.payload,
         },
         meta,
     ))
@@ -317,7 +349,7 @@ pub fn read_poses_with(
     format: &LogFormat,
 ) -> Result<(Poses, LogMeta)> {
     let (table, kind) = read_log_table_with(input, robot, format)?;
-    if kind != LogKind::Poses {
+    if kind != MeasureKind::Poses {
         return Err(Error::input(
             Location::line(&table.source, 1),
             "expected a pose log with columns rx, ry, rz besides x, y, z",

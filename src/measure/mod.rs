@@ -5,7 +5,9 @@
 //! commands (`identify`, `evaluate`, ...) and the problem definition and solvers of
 //! [`crate::solve`]; it imports nothing from above.
 
+pub mod dataset;
 pub mod logs;
+pub mod payload;
 pub mod planes;
 pub mod plausibility;
 pub mod points;
@@ -13,6 +15,7 @@ pub mod poses;
 pub mod registered;
 pub mod tool;
 
+pub use dataset::{MeasureKind, Measurements};
 pub use planes::{Planes, Touches};
 pub use points::{PointProblem, Points};
 pub use poses::{PoseProblem, Poses};
