@@ -18,8 +18,9 @@
 mod common;
 
 use common::process_cpu_ns;
-use kincal::identify::run::{self, Config, Measurements};
+use kincal::identify::run::{self, Config};
 use kincal::measure::logs::LogMeta;
+use kincal::measure::Measurements;
 use kincal::measure::Points;
 use kincal::model::{ErrorModel, ModelSpec};
 use kincal::params;
