@@ -44,6 +44,12 @@ enum Step {
 #[derive(Debug, Clone)]
 pub struct Compiled {
     steps: Vec<Step>,
+    /// The steps before the first joint: they do not depend on the joints, so they run once, in
+    /// [`Compiled::new`], and every point starts from their frame (the same operations on the
+    /// same numbers, so the same bits; their marks stay as recorded then).
+    prefix: usize,
+    /// The frame after the first `prefix` steps.
+    start: Frame,
     /// Whether derivative `k` is of a rotation.
     rotation: Vec<bool>,
     /// Per derivative, the axis and origin recorded by the last pass.
@@ -96,13 +102,21 @@ impl Compiled {
             };
             steps.push(step);
         }
+        let prefix = steps
+            .iter()
+            .position(|s| matches!(s, Step::Joint { .. }))
+            .unwrap_or(steps.len());
+        let mut marks = vec![(Vector3::zeros(), Vector3::zeros()); which.len()];
+        let start = run(&steps[..prefix], Frame::identity(), &[], Some(&mut marks));
         Compiled {
             steps,
+            prefix,
+            start,
             rotation: which
                 .iter()
                 .map(|&e| chain.elements[e].op.is_rotation())
                 .collect(),
-            marks: vec![(Vector3::zeros(), Vector3::zeros()); which.len()],
+            marks,
         }
     }
 
@@ -116,28 +130,15 @@ impl Compiled {
         self.rotation.is_empty()
     }
 
-    /// The forward pass; records the marks when `mark`.
+    /// The forward pass from the prefix's frame; records the marks when `mark`.
     #[inline]
     fn walk(&mut self, q: &[f64], mark: bool) -> Frame {
-        let mut f = Frame::identity();
-        for step in &self.steps {
-            match *step {
-                Step::Move { axis, v } => f.p += f.r.column(axis) * v,
-                Step::Turn { i, j, s, c } => {
-                    let ci = f.r.column(i).into_owned();
-                    let cj = f.r.column(j).into_owned();
-                    f.r.set_column(i, &(ci * c + cj * s));
-                    f.r.set_column(j, &(cj * c - ci * s));
-                }
-                Step::Joint { op, value, joint } => f.apply(op, value + q[joint]),
-                Step::Mark { axis, slot } => {
-                    if mark {
-                        self.marks[slot] = (f.r.column(axis).into_owned(), f.p);
-                    }
-                }
-            }
-        }
-        f
+        let marks = if mark {
+            Some(&mut self.marks[..])
+        } else {
+            None
+        };
+        run(&self.steps[self.prefix..], self.start, q, marks)
     }
 
     /// The tool frame at joint values `q` (mm or rad): [`Chain::fk`]'s numbers.
@@ -189,4 +190,32 @@ impl Compiled {
         }
         tip
     }
+}
+
+/// Apply `steps` to the frame `f` at joint values `q`, recording the marks in `marks` if given.
+#[inline(always)]
+fn run(
+    steps: &[Step],
+    mut f: Frame,
+    q: &[f64],
+    mut marks: Option<&mut [(Vector3<f64>, Vector3<f64>)]>,
+) -> Frame {
+    for step in steps {
+        match *step {
+            Step::Move { axis, v } => f.p += f.r.column(axis) * v,
+            Step::Turn { i, j, s, c } => {
+                let ci = f.r.column(i).into_owned();
+                let cj = f.r.column(j).into_owned();
+                f.r.set_column(i, &(ci * c + cj * s));
+                f.r.set_column(j, &(cj * c - ci * s));
+            }
+            Step::Joint { op, value, joint } => f.apply(op, value + q[joint]),
+            Step::Mark { axis, slot } => {
+                if let Some(m) = marks.as_deref_mut() {
+                    m[slot] = (f.r.column(axis).into_owned(), f.p);
+                }
+            }
+        }
+    }
+    f
 }
