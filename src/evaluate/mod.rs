@@ -394,7 +394,7 @@ impl Measured {
 /// calibration" of Table 8, done by "minimising the total inaccuracy ... in the least square sense".
 pub fn point_errors(model: &ModelSpec, data: &Measured, fit: &FitRows) -> Result<PointErrors> {
     let kin = crate::model::record::kinematics(model.robot);
-    let frames: Vec<Frame> = data.q.iter().map(|q| kin.fk(q)).collect();
+    let frames: Vec<Frame> = in_order(data.q.len(), |i| kin.fk(&data.q[i]));
     let registration = match model.base {
         BaseMode::AsGiven => None,
         BaseMode::Register => {
@@ -421,17 +421,13 @@ pub fn point_errors(model: &ModelSpec, data: &Measured, fit: &FitRows) -> Result
         .as_ref()
         .map(|r| r.frame)
         .unwrap_or_else(Frame::identity);
-    let dp = frames
-        .iter()
-        .zip(&data.p)
-        .map(|(f, m)| t.transform_point(&f.p) - m)
-        .collect();
+    let dp = in_order(frames.len(), |i| {
+        t.transform_point(&frames[i].p) - data.p[i]
+    });
     let angle = data.r.as_ref().map(|rs| {
-        frames
-            .iter()
-            .zip(rs)
-            .map(|(f, rm)| rotation_vector(&(t.r * f.r * rm.transpose())).norm())
-            .collect()
+        in_order(frames.len(), |i| {
+            rotation_vector(&(t.r * frames[i].r * rs[i].transpose())).norm()
+        })
     });
     Ok(PointErrors {
         label: model.label.to_string(),
@@ -439,6 +435,31 @@ pub fn point_errors(model: &ModelSpec, data: &Measured, fit: &FitRows) -> Result
         registration,
         dp,
         angle,
+    })
+}
+
+/// Rows below which [`in_order`] stays on one thread.
+const PARALLEL_ROWS: usize = 8192;
+
+/// `(0..n).map(f).collect()`, computed in contiguous pieces on all cores ([`crate::solve::threads`])
+/// and joined in row order: each element is computed exactly as on one thread, so the result is
+/// the same on any number of cores.
+fn in_order<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    let threads = crate::solve::threads();
+    if threads < 2 || n < PARALLEL_ROWS {
+        return (0..n).map(f).collect();
+    }
+    let f = &f;
+    std::thread::scope(|s| {
+        let pieces: Vec<_> = crate::solve::chunks(n, threads)
+            .into_iter()
+            .map(|r| s.spawn(move || r.map(f).collect::<Vec<T>>()))
+            .collect();
+        let mut out = Vec::with_capacity(n);
+        for p in pieces {
+            out.extend(p.join().expect("row computations do not panic"));
+        }
+        out
     })
 }
 
@@ -569,6 +590,16 @@ mod tests {
             "two.toml",
         )
         .unwrap()
+    }
+
+    #[test]
+    fn rows_computed_on_all_cores_come_back_in_row_order() {
+        let n = 3 * PARALLEL_ROWS + 17;
+        let f = |i: usize| Vector3::new((i as f64).sin(), i as f64, (i as f64 * 0.3).cos());
+        let one: Vec<Vector3<f64>> = (0..n).map(f).collect();
+        assert_eq!(in_order(n, f), one);
+        assert_eq!(in_order(5, f), one[..5].to_vec());
+        assert!(in_order(0, f).is_empty());
     }
 
     #[test]
