@@ -442,25 +442,26 @@ pub fn point_errors(model: &ModelSpec, data: &Measured, fit: &FitRows) -> Result
 const PARALLEL_ROWS: usize = 8192;
 
 /// `(0..n).map(f).collect()`, computed in contiguous pieces on all cores ([`crate::solve::threads`])
-/// and joined in row order: each element is computed exactly as on one thread, so the result is
-/// the same on any number of cores.
-fn in_order<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+/// written in place in row order: each element is computed exactly as on one thread, so the
+/// result is the same on any number of cores, and no second copy of the rows is held.
+fn in_order<T: Send + Clone>(n: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
     let threads = crate::solve::threads();
     if threads < 2 || n < PARALLEL_ROWS {
         return (0..n).map(f).collect();
     }
+    let mut out = vec![f(0); n];
+    let step = n.div_ceil(threads);
     let f = &f;
     std::thread::scope(|s| {
-        let pieces: Vec<_> = crate::solve::chunks(n, threads)
-            .into_iter()
-            .map(|r| s.spawn(move || r.map(f).collect::<Vec<T>>()))
-            .collect();
-        let mut out = Vec::with_capacity(n);
-        for p in pieces {
-            out.extend(p.join().expect("row computations do not panic"));
+        for (k, piece) in out.chunks_mut(step).enumerate() {
+            s.spawn(move || {
+                for (j, v) in piece.iter_mut().enumerate() {
+                    *v = f(k * step + j);
+                }
+            });
         }
-        out
-    })
+    });
+    out
 }
 
 /// Everything `evaluate` found on a point or pose log.
