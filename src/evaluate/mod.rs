@@ -378,9 +378,9 @@ impl Measured {
 /// calibration" of Table 8, done by "minimising the total inaccuracy ... in the least square sense".
 pub fn point_errors(model: &ModelSpec, data: &Measured, fit: &FitRows) -> Result<PointErrors> {
     let kin = crate::model::record::kinematics(model.robot);
-    let frames: Vec<Frame> = (data.q.iter().enumerate())
-        .map(|(i, q)| kin.fk_with(q, data.payload.get(i).and_then(Option::as_ref)))
-        .collect();
+    let frames: Vec<Frame> = in_order(data.q.len(), |i| {
+        kin.fk_with(&data.q[i], data.payload.get(i).and_then(Option::as_ref))
+    });
     let registration = match model.base {
         BaseMode::AsGiven => None,
         BaseMode::Register => {
@@ -407,17 +407,13 @@ pub fn point_errors(model: &ModelSpec, data: &Measured, fit: &FitRows) -> Result
         .as_ref()
         .map(|r| r.frame)
         .unwrap_or_else(Frame::identity);
-    let dp = frames
-        .iter()
-        .zip(&data.p)
-        .map(|(f, m)| t.transform_point(&f.p) - m)
-        .collect();
+    let dp = in_order(frames.len(), |i| {
+        t.transform_point(&frames[i].p) - data.p[i]
+    });
     let angle = data.r.as_ref().map(|rs| {
-        frames
-            .iter()
-            .zip(rs)
-            .map(|(f, rm)| rotation_vector(&(t.r * f.r * rm.transpose())).norm())
-            .collect()
+        in_order(frames.len(), |i| {
+            rotation_vector(&(t.r * frames[i].r * rs[i].transpose())).norm()
+        })
     });
     Ok(PointErrors {
         label: model.label.to_string(),
@@ -426,6 +422,32 @@ pub fn point_errors(model: &ModelSpec, data: &Measured, fit: &FitRows) -> Result
         dp,
         angle,
     })
+}
+
+/// Rows below which [`in_order`] stays on one thread.
+const PARALLEL_ROWS: usize = 8192;
+
+/// `(0..n).map(f).collect()`, computed in contiguous pieces on all cores ([`crate::solve::threads`])
+/// written in place in row order: each element is computed exactly as on one thread, so the
+/// result is the same on any number of cores, and no second copy of the rows is held.
+fn in_order<T: Send + Clone>(n: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    let threads = crate::solve::threads();
+    if threads < 2 || n < PARALLEL_ROWS {
+        return (0..n).map(f).collect();
+    }
+    let mut out = vec![f(0); n];
+    let step = n.div_ceil(threads);
+    let f = &f;
+    std::thread::scope(|s| {
+        for (k, piece) in out.chunks_mut(step).enumerate() {
+            s.spawn(move || {
+                for (j, v) in piece.iter_mut().enumerate() {
+                    *v = f(k * step + j);
+                }
+            });
+        }
+    });
+    out
 }
 
 /// Everything `evaluate` found on a point or pose log.
@@ -555,6 +577,16 @@ mod tests {
             "two.toml",
         )
         .unwrap()
+    }
+
+    #[test]
+    fn rows_computed_on_all_cores_come_back_in_row_order() {
+        let n = 3 * PARALLEL_ROWS + 17;
+        let f = |i: usize| Vector3::new((i as f64).sin(), i as f64, (i as f64 * 0.3).cos());
+        let one: Vec<Vector3<f64>> = (0..n).map(f).collect();
+        assert_eq!(in_order(n, f), one);
+        assert_eq!(in_order(5, f), one[..5].to_vec());
+        assert!(in_order(0, f).is_empty());
     }
 
     #[test]
