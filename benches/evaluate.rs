@@ -2,7 +2,7 @@
 //! breakdown (JSON), and the SVG plot.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use kincal::evaluate::{self, plot, report, BaseMode, Evaluation, Measured, ModelSpec};
+use kincal::evaluate::{self, plot, report, Evaluation, Measured, ModelSpec, Placement};
 use kincal::kinematics::Frame;
 use kincal::measure::logs::{LogMeta, Split};
 use kincal::robot::Robot;
@@ -61,12 +61,12 @@ fn bench(c: &mut Criterion) {
             ModelSpec {
                 label: "nominal",
                 robot: &robot,
-                base: BaseMode::Register,
+                base: Placement::Register,
             },
             ModelSpec {
                 label: "calibrated",
                 robot: &cal,
-                base: BaseMode::Register,
+                base: Placement::Register,
             },
         ];
         g.bench_function(format!("errors_{n}"), |b| {

@@ -2,7 +2,7 @@
 //! the whole library pipeline (registration, identifiability, Levenberg-Marquardt, statistics).
 //!
 //! `cargo bench --bench identify` runs all sizes; `cargo bench --bench identify -- 1000000` one.
-//! Per size it prints the median process CPU time and wall time of `run::identify`, the ratio
+//! Per size it prints the median process CPU time and wall time of `pipeline::identify`, the ratio
 //! to the size ten times smaller (issue #16's goal: t(10^6) / t(10^5) <= 11), and the ratio to a
 //! physical reference measured in the same run: one pass of the point residuals and their
 //! Jacobian over the same points (`kinematics::Compiled`), the arithmetic one Gauss-Newton
@@ -13,7 +13,7 @@
 mod common;
 
 use common::process_cpu_ns;
-use kincal::identify::run::{self, Config};
+use kincal::identify::pipeline::{self, Config};
 use kincal::kinematics::Compiled;
 use kincal::measure::logs::LogMeta;
 use kincal::measure::Measurements;
@@ -98,7 +98,7 @@ fn main() {
             21
         };
         let (cpu, wall) = median(samples, || {
-            let out = run::identify(&robot, &set, &data, &meta, &Config::default()).unwrap();
+            let out = pipeline::identify(&robot, &set, &data, &meta, &Config::default()).unwrap();
             assert!(out.converged());
             black_box(out.report.fit.rms_after);
         });

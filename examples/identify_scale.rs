@@ -3,7 +3,7 @@
 //!
 //! `cargo run --release --example identify_scale -- 1000000`
 
-use kincal::identify::run::{self, Config};
+use kincal::identify::pipeline::{self, Config};
 use kincal::measure::logs::LogMeta;
 use kincal::measure::Measurements;
 use kincal::measure::Points;
@@ -67,7 +67,7 @@ fn main() {
     let data = Measurements::Points(pts);
     let t = Instant::now();
     let c0 = cpu_seconds();
-    let out = run::identify(&nominal, &set, &data, &meta, &Config::default()).unwrap();
+    let out = pipeline::identify(&nominal, &set, &data, &meta, &Config::default()).unwrap();
     let dt = t.elapsed();
     let cpu = cpu_seconds() - c0;
     eprint!("{}", out.summary);

@@ -7,7 +7,7 @@
 pub mod campaigns;
 pub mod cv;
 pub mod ladder;
+pub mod pipeline;
 pub mod report;
-pub mod run;
 pub mod search;
 pub mod touches;

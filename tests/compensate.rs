@@ -474,6 +474,7 @@ fn predicted_error(
         chain: &chain,
         params: elements.clone(),
         data: &data,
+        weight: 0.0,
     };
     let ne = normal_equations(&problem, &vec![0.0; n]);
     let s2 = ne.ssr / (ne.rows - n) as f64;

@@ -244,7 +244,7 @@ fn bad_fold_counts_are_usage_errors() {
 // ---- The model ladder (library level: the truth carries error-model terms) ----
 
 use kincal::identify::ladder;
-use kincal::identify::run::Config;
+use kincal::identify::pipeline::Config;
 use kincal::measure::logs::LogMeta;
 use kincal::measure::Measurements;
 use kincal::measure::Points;
@@ -496,7 +496,7 @@ fn with_campaigns_the_ladder_is_judged_on_the_next_campaign() {
     // other. The ladder must judge on leave-campaign-out and choose nothing worse than geometric.
     let (robot, with) = ladder_points(200, Some((9, 2e-4)), 0.01, 21);
     let (_, without) = ladder_points(200, None, 0.01, 22);
-    let data = kincal::identify::cv::concat(&[with, without]).unwrap();
+    let data = kincal::measure::Measurements::concat(&[with, without]).unwrap();
     let meta = LogMeta {
         source: "sim".into(),
         lines: (2..data.len() as u64 + 2).collect(),

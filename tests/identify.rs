@@ -6,7 +6,7 @@ use assert_cmd::Command;
 use common::{
     data_path, kincal, library_robot, load_robot, read_json, robot_path, stderr_text, stdout_text,
 };
-use kincal::identify::run::{self, BaseMode, Config};
+use kincal::identify::pipeline::{self, BaseMode, Config};
 use kincal::measure::logs::{LogMeta, Split};
 use kincal::measure::Measurements;
 use kincal::measure::{Points, Poses};
@@ -117,7 +117,7 @@ fn check_recovery(file: &str, measure_poses: bool) {
         }
     };
     // Which parameters these configurations identify: a run on error-free data.
-    let probe = run::identify(
+    let probe = pipeline::identify(
         &nominal,
         &set,
         &simulate(&truth(&nominal, &[], Some(TRACKER))),
@@ -156,7 +156,7 @@ fn check_recovery(file: &str, measure_poses: bool) {
     // Errors on every identifiable parameter.
     let errors = errors_for(&nominal, &free);
     let truth = truth(&nominal, &errors, Some(TRACKER));
-    let out = run::identify(&nominal, &set, &simulate(&truth), &meta(qs.len()), &cfg).unwrap();
+    let out = pipeline::identify(&nominal, &set, &simulate(&truth), &meta(qs.len()), &cfg).unwrap();
     assert!(out.converged(), "{}", out.summary);
     let worst = held_out_error(&out.calibrated, &truth, 99);
     assert!(
@@ -245,11 +245,11 @@ fn check_noise(file: &str) {
             .collect(),
     );
     let data = Measurements::Points(all.clone());
-    let out = run::identify(&nominal, &set, &data, &m, &Config::default()).unwrap();
+    let out = pipeline::identify(&nominal, &set, &data, &m, &Config::default()).unwrap();
     assert!(out.converged());
     let test = Measurements::Points(all.subset(&(146..qs.len()).collect::<Vec<_>>()));
-    let floor = run::rms_errors(&truth.chain(), &test).0;
-    let got = run::rms_errors(&out.chain, &test).0;
+    let floor = pipeline::rms_errors(&truth.chain(), &test).0;
+    let got = pipeline::rms_errors(&out.chain, &test).0;
     assert!(
         got < 1.1 * floor,
         "{file}: held-out RMS {got} mm, noise floor {floor} mm\n{}",
@@ -294,7 +294,7 @@ fn fixed_base_identifies_the_controller_model() {
         base: BaseMode::Fixed,
         ..Config::default()
     };
-    let out = run::identify(&nominal, &set, &data, &meta(qs.len()), &cfg).unwrap();
+    let out = pipeline::identify(&nominal, &set, &data, &meta(qs.len()), &cfg).unwrap();
     assert!(out.converged());
     assert!(out
         .report
@@ -346,7 +346,7 @@ fn linear_ridge_and_both_damping_laws() {
     let qs = configurations(&nominal, 40, 9);
     let data = Measurements::Points(points(&truth, &qs, 0.0, 0));
     let run_with =
-        |cfg: Config| run::identify(&nominal, &set, &data, &meta(qs.len()), &cfg).unwrap();
+        |cfg: Config| pipeline::identify(&nominal, &set, &data, &meta(qs.len()), &cfg).unwrap();
     let fixed = Config {
         base: BaseMode::Fixed,
         ..Config::default()
@@ -360,7 +360,7 @@ fn linear_ridge_and_both_damping_laws() {
     let mut ridge = lin.clone();
     ridge.options.linear.ridge = Some(1.0);
     let shrunk = run_with(ridge);
-    let step = |o: &run::Outcome| {
+    let step = |o: &pipeline::Identified| {
         o.report
             .parameters
             .iter()
@@ -398,9 +398,9 @@ fn linear_step_is_approximate_on_angles() {
         base: BaseMode::Fixed,
         ..Config::default()
     };
-    let lm = run::identify(&nominal, &set, &data, &meta(qs.len()), &cfg).unwrap();
+    let lm = pipeline::identify(&nominal, &set, &data, &meta(qs.len()), &cfg).unwrap();
     cfg.solver = SolverKind::Linear;
-    let lin = run::identify(&nominal, &set, &data, &meta(qs.len()), &cfg).unwrap();
+    let lin = pipeline::identify(&nominal, &set, &data, &meta(qs.len()), &cfg).unwrap();
     assert!(lm.report.fit.rms_after < 1e-9);
     assert!(lin.report.fit.rms_after < 0.05 * lin.report.fit.rms_before);
     assert!(lin.report.fit.rms_after > 1e-9);
@@ -634,6 +634,7 @@ fn problem_jacobians_match_central_differences() {
         chain: &chain,
         params: set.elements(),
         data: &pts,
+        weight: 0.0,
     };
     let pq = kincal::measure::PoseProblem {
         chain: &chain,
@@ -776,8 +777,8 @@ fn results_do_not_depend_on_units() {
     let truth = truth(&mm, &errors, Some(TRACKER));
     let qs = configurations(&mm, 80, 31);
     let data = Measurements::Points(points(&truth, &qs, 0.02, 2));
-    let a = run::identify(&mm, &set, &data, &meta(qs.len()), &Config::default()).unwrap();
-    let b = run::identify(&m, &set_m, &data, &meta(qs.len()), &Config::default()).unwrap();
+    let a = pipeline::identify(&mm, &set, &data, &meta(qs.len()), &Config::default()).unwrap();
+    let b = pipeline::identify(&m, &set_m, &data, &meta(qs.len()), &Config::default()).unwrap();
     assert_eq!(a.report.iterations, b.report.iterations);
     for (x, y) in a.chain.elements.iter().zip(&b.chain.elements) {
         assert!(

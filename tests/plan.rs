@@ -7,7 +7,7 @@
 mod common;
 
 use common::*;
-use kincal::identify::run::{identify, Config as IdentifyConfig};
+use kincal::identify::pipeline::{identify, Config as IdentifyConfig};
 use kincal::kinematics::Chain;
 use kincal::measure::logs::LogMeta;
 use kincal::measure::Measurements;

@@ -3,7 +3,7 @@
 use super::logargs::LogArgs;
 use crate::error::{Error, Result};
 use crate::evaluate::{
-    self, check_calibrated, plot, read_log, report, BaseMode, Evaluation, Measured, ModelSpec,
+    self, check_calibrated, plot, read_log, report, Evaluation, Measured, ModelSpec, Placement,
 };
 use crate::io::{Input, Output, OutputTarget};
 use crate::measure::planes::{touches_from_table, Planes};
@@ -240,9 +240,9 @@ pub fn run(a: EvaluateArgs) -> Result<()> {
                 label: "nominal",
                 robot: &nominal,
                 base: if a.keep_base {
-                    BaseMode::AsGiven
+                    Placement::AsGiven
                 } else {
-                    BaseMode::Register
+                    Placement::Register
                 },
             }];
             if let Some(c) = &calibrated {
@@ -250,9 +250,9 @@ pub fn run(a: EvaluateArgs) -> Result<()> {
                     label: "calibrated",
                     robot: c,
                     base: if a.refit_base {
-                        BaseMode::Register
+                        Placement::Register
                     } else {
-                        BaseMode::AsGiven
+                        Placement::AsGiven
                     },
                 });
             }
@@ -297,13 +297,13 @@ pub fn run(a: EvaluateArgs) -> Result<()> {
             let mut models = vec![ModelSpec {
                 label: "nominal",
                 robot: &nominal,
-                base: BaseMode::AsGiven,
+                base: Placement::AsGiven,
             }];
             if let Some(c) = &calibrated {
                 models.push(ModelSpec {
                     label: "calibrated",
                     robot: c,
-                    base: BaseMode::AsGiven,
+                    base: Placement::AsGiven,
                 });
             }
             Evaluation::Touches(evaluate::touches::evaluate_touches(

@@ -3,8 +3,8 @@
 
 use super::logargs::LogArgs;
 use crate::error::{Error, Result};
+use crate::identify::pipeline::{self, BaseMode, Config};
 use crate::identify::report::Status;
-use crate::identify::run::{self, BaseMode, Config};
 use crate::identify::touches::{identify_planes, PlanesConfig};
 use crate::io::{Input, Output, OutputTarget};
 use crate::measure::logs::{points_from_table, poses_from_table, read_log_table_with, LogMeta};
@@ -596,7 +596,7 @@ pub fn run(a: IdentifyArgs) -> Result<()> {
     let mut set = set;
     if !spec.is_geometric() {
         // The maps cover the joint ranges of the training rows.
-        let (train, _) = run::split(data.len(), &meta, &cfg, &mut Vec::new())?;
+        let (train, _) = pipeline::split(data.len(), &meta, &cfg, &mut Vec::new())?;
         let model = crate::model::ErrorModel::for_data(&robot, &spec, &data.subset(&train))?;
         set = params::select_with_terms(&robot, &model.params(), list.as_deref(), "--params")?;
         cfg.model = Some(model);
@@ -604,7 +604,7 @@ pub fn run(a: IdentifyArgs) -> Result<()> {
     let held_out = if gate.is_off() {
         None
     } else {
-        let (_, test) = run::split(data.len(), &meta, &cfg, &mut Vec::new())?;
+        let (_, test) = pipeline::split(data.len(), &meta, &cfg, &mut Vec::new())?;
         if test.is_empty() {
             return Err(Error::Usage(format!(
                 "--fail-above gates the held-out rows, and {} has none: give --train FRACTION \
@@ -662,7 +662,7 @@ fn read_logs(
     let metas: Vec<LogMeta> = parts.iter().map(|p| p.1.clone()).collect();
     let meta = LogMeta::concat(&metas)?;
     let all: Vec<Measurements> = parts.into_iter().map(|p| p.0).collect();
-    let data = crate::identify::cv::concat(&all).ok_or_else(|| {
+    let data = Measurements::concat(&all).ok_or_else(|| {
         Error::Usage(format!(
             "the logs {} mix points and poses; give --measure points to read them all as points",
             names
@@ -767,7 +767,7 @@ fn ladder_bar() -> crate::identify::ladder::ProgressFn {
 }
 
 /// Print the summary, write the report and the calibrated robot (the robot only on convergence).
-fn write_outcome(a: &IdentifyArgs, outcome: run::Outcome) -> Result<()> {
+fn write_outcome(a: &IdentifyArgs, outcome: pipeline::Identified) -> Result<()> {
     crate::io::diag::note(&outcome.summary);
     let report_out = match &a.report {
         Some(p) => {

@@ -3,7 +3,7 @@
 use super::identify::{BaseArg, MeasureArg};
 use super::simulate::parse_numbers;
 use crate::error::{Error, Result};
-use crate::identify::run::BaseMode;
+use crate::identify::pipeline::BaseMode;
 use crate::io::{Input, Output, OutputTarget};
 use crate::measure::MeasureKind;
 use crate::plan::{self, admissible::Constraints, Config, Criterion};

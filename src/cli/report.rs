@@ -2,7 +2,7 @@
 
 use super::logargs::LogArgs;
 use crate::error::{Error, Result};
-use crate::evaluate::{self, check_calibrated, read_log, BaseMode, Measured, ModelSpec};
+use crate::evaluate::{self, check_calibrated, read_log, Measured, ModelSpec, Placement};
 use crate::io::{Input, Output, OutputTarget};
 use crate::measure::MeasureKind;
 use crate::report::{self, identification, Document, LogSection};
@@ -137,18 +137,18 @@ pub fn run(a: ReportArgs) -> Result<()> {
                 label: "nominal",
                 robot: &nominal,
                 base: if a.keep_base {
-                    BaseMode::AsGiven
+                    Placement::AsGiven
                 } else {
-                    BaseMode::Register
+                    Placement::Register
                 },
             },
             ModelSpec {
                 label: "calibrated",
                 robot: &calibrated,
                 base: if a.refit_base {
-                    BaseMode::Register
+                    Placement::Register
                 } else {
-                    BaseMode::AsGiven
+                    Placement::AsGiven
                 },
             },
         ];

@@ -279,6 +279,7 @@ fn show(cfg: &ShowConfig) -> String {
         chain: &chain,
         params: cfg.set.elements(),
         data: &points,
+        weight: 0.0,
     };
     let pose = analyse_problem(&pose_problem, &x, &cfg.set.params, DEFAULT_TOLERANCE);
     let point = analyse_problem(&point_problem, &x, &cfg.set.params, DEFAULT_TOLERANCE);

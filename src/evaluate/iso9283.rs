@@ -24,7 +24,7 @@
 //!   command distance, `AD_P = D-bar - D_c`, `RD = 3 S_D` with `S_D` the sample standard deviation
 //!   of `D_j` (two cycles or more).
 
-use super::{BaseMode, Measured, ModelSpec, PointErrors};
+use super::{Measured, ModelSpec, Placement, PointErrors};
 use crate::error::{Error, Result};
 use crate::kinematics::{rpy_from_matrix, Frame};
 use crate::units::Units;
@@ -230,7 +230,7 @@ fn wrap(a: f64) -> f64 {
 fn command_frames(model: &ModelSpec, errs: &PointErrors, data: &Measured) -> Vec<Frame> {
     let chain = model.robot.chain();
     let t = match (model.base, &errs.registration) {
-        (BaseMode::Register, Some(r)) => r.frame,
+        (Placement::Register, Some(r)) => r.frame,
         _ => Frame::identity(),
     };
     data.q.iter().map(|q| t.compose(&chain.fk(q))).collect()

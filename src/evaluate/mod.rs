@@ -96,11 +96,11 @@ pub fn check_calibrated(nominal: &Robot, calibrated: &Robot) -> Result<()> {
 }
 
 /// Mark the rows of a log without a `set` column as train or test exactly as `identify --train
-/// FRACTION --seed SEED` splits it (the same [`crate::identify::run::split`]), so that evaluation
+/// FRACTION --seed SEED` splits it (the same [`crate::identify::pipeline::split`]), so that evaluation
 /// reports the rows that identification held out. A log with a `set` column keeps it; the
 /// returned warnings say that `--train` was ignored.
 pub fn apply_split(meta: &mut LogMeta, train: f64, seed: u64) -> Result<Vec<String>> {
-    let cfg = crate::identify::run::Config {
+    let cfg = crate::identify::pipeline::Config {
         train: Some(train),
         seed,
         ..Default::default()
@@ -112,7 +112,7 @@ pub fn apply_split(meta: &mut LogMeta, train: f64, seed: u64) -> Result<Vec<Stri
     }
     let mut warnings = Vec::new();
     let n = meta.lines.len();
-    let (tr, _) = crate::identify::run::split(n, meta, &cfg, &mut warnings)?;
+    let (tr, _) = crate::identify::pipeline::split(n, meta, &cfg, &mut warnings)?;
     if meta.sets.is_none() {
         let mut sets = vec![Split::Test; n];
         for i in tr {
@@ -228,9 +228,10 @@ pub fn groups(meta: &LogMeta) -> Vec<Group> {
     out
 }
 
-/// How a model's base is treated.
+/// Where an evaluated model's base is placed (identify's measurement-frame choice is
+/// [`crate::identify::pipeline::BaseMode`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum BaseMode {
+pub enum Placement {
     /// As in the robot file.
     AsGiven,
     /// Registered to the measurements by least squares before evaluating.
@@ -245,7 +246,7 @@ pub struct ModelSpec<'a> {
     /// The robot.
     pub robot: &'a Robot,
     /// Whether its base is registered first.
-    pub base: BaseMode,
+    pub base: Placement,
 }
 
 /// The least-squares base registration applied to a model: measured ~ `frame * model`.
@@ -372,7 +373,7 @@ impl Measured {
 
 /// The errors of one model on a point or pose log.
 ///
-/// With [`BaseMode::Register`] the model's tool points on the fit rows are first registered onto
+/// With [`Placement::Register`] the model's tool points on the fit rows are first registered onto
 /// the measured points by the least-squares rigid transform (Kabsch; Khanesar et al. eq. 8), which
 /// is then applied to positions and orientations alike: this is Zhong and Lewis's "base
 /// calibration" of Table 8, done by "minimising the total inaccuracy ... in the least square sense".
@@ -382,8 +383,8 @@ pub fn point_errors(model: &ModelSpec, data: &Measured, fit: &FitRows) -> Result
         .map(|(i, q)| kin.fk_with(q, data.payload.get(i).and_then(Option::as_ref)))
         .collect();
     let registration = match model.base {
-        BaseMode::AsGiven => None,
-        BaseMode::Register => {
+        Placement::AsGiven => None,
+        Placement::Register => {
             let from: Vec<Vector3<f64>> = fit.rows.iter().map(|&i| frames[i].p).collect();
             let to: Vec<Vector3<f64>> = fit.rows.iter().map(|&i| data.p[i]).collect();
             let frame = register::rigid(&from, &to).ok_or_else(|| {
@@ -506,13 +507,14 @@ mod tests {
     fn split_is_identifys() {
         let mut m = meta(10, None, None);
         apply_split(&mut m, 0.7, 3).unwrap();
-        let cfg = crate::identify::run::Config {
+        let cfg = crate::identify::pipeline::Config {
             train: Some(0.7),
             seed: 3,
             ..Default::default()
         };
         let (tr, te) =
-            crate::identify::run::split(10, &meta(10, None, None), &cfg, &mut Vec::new()).unwrap();
+            crate::identify::pipeline::split(10, &meta(10, None, None), &cfg, &mut Vec::new())
+                .unwrap();
         let sets = m.sets.unwrap();
         assert_eq!((tr.len(), te.len()), (7, 3));
         assert!(tr.iter().all(|&i| sets[i] == Split::Train));
@@ -583,7 +585,7 @@ mod tests {
         let reg = ModelSpec {
             label: "nominal",
             robot: &robot,
-            base: BaseMode::Register,
+            base: Placement::Register,
         };
         let e = point_errors(&reg, &data, &fit).unwrap();
         assert!(e.dp.iter().all(|d| d.norm() < 1e-9));
@@ -592,7 +594,7 @@ mod tests {
         assert!((f.p - world.p).norm() < 1e-9 && (f.r - world.r).norm() < 1e-12);
         let raw = point_errors(
             &ModelSpec {
-                base: BaseMode::AsGiven,
+                base: Placement::AsGiven,
                 ..reg
             },
             &data,

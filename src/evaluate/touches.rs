@@ -9,7 +9,7 @@
 //! squares plane through the centroid.
 
 use super::stats::AxisStats;
-use super::{groups, BaseMode, FitRows, Group, ModelSpec};
+use super::{groups, FitRows, Group, ModelSpec, Placement};
 use crate::error::{Error, Result};
 use crate::measure::planes::{Planes, Touches};
 use crate::robot::Robot;
@@ -281,7 +281,7 @@ pub fn touch_errors(
     planes: &Planes,
     fit: &FitRows,
 ) -> Result<TouchErrors> {
-    debug_assert_eq!(model.base, BaseMode::AsGiven);
+    debug_assert_eq!(model.base, Placement::AsGiven);
     let kin = crate::model::record::kinematics(model.robot);
     let points: Vec<Vector3<f64>> = (0..data.len()).map(|i| kin.fk(data.joints(i)).p).collect();
     let bad = |label: &str, what: &str, n: usize| {

@@ -9,7 +9,7 @@
 //! measurements ([`Framed`]). The first campaign's frame stays where the registration put it,
 //! which fixes the gauge (moving every frame together is what the base parameters do).
 
-use super::run::{self, BaseMode, Config, Outcome};
+use super::pipeline::{self, BaseMode, Config, Identified};
 use crate::error::{Error, Location, Result};
 use crate::kinematics::{register, rotation_vector, Frame};
 use crate::measure::logs::LogMeta;
@@ -32,23 +32,6 @@ pub struct Alignment {
     pub iterations: usize,
     /// Whether the joint fit converged.
     pub converged: bool,
-}
-
-/// `data` with the rows `rows` moved by `t` (points and, for poses, orientations).
-fn moved(data: &mut Measurements, rows: &[usize], t: &Frame) {
-    match data {
-        Measurements::Points(p) => {
-            for &i in rows {
-                p.p[i] = t.transform_point(&p.p[i]);
-            }
-        }
-        Measurements::Poses(p) => {
-            for &i in rows {
-                p.p[i] = t.transform_point(&p.p[i]);
-                p.r[i] = t.r * p.r[i];
-            }
-        }
-    }
 }
 
 /// The rigid transform taking the measured points of `rows` onto `model`'s points there.
@@ -215,19 +198,19 @@ pub fn align(
             &train_rows[c]
         };
         let t = registration(&data, rows, |q| nominal.fk(q).p, &names[c], meta)?;
-        moved(&mut data, &all_rows[c], &t);
+        data.moved(&all_rows[c], &t);
         frames.push(t);
     }
     let tdata = data.subset(train);
     let tmeta = meta.subset(train);
     let rows: Vec<usize> = (0..tdata.len()).collect();
-    let (start, _) = run::place_base(robot, &tdata, &tmeta, &rows, BaseMode::Identify)?;
+    let (start, _) = pipeline::place_base(robot, &tdata, &tmeta, &rows, BaseMode::Identify)?;
     // The robot's identifiable parameters, from a fit with one frame.
     let lm = Config {
         solver: SolverKind::Lm,
         ..cfg.clone()
     };
-    let first = run::fit(&start, set, &tdata, weight, &lm, &meta.source)?;
+    let first = pipeline::fit(&start, set, &tdata, weight, &lm, &meta.source)?;
     let chain0 = start.chain();
     let elements = first.identified.elements();
     let inner = tdata.problem(&chain0, elements.clone(), weight);
@@ -245,13 +228,13 @@ pub fn align(
     let ni = elements.len();
     for (k, &c) in fitted.iter().enumerate().skip(1) {
         let t = frame_of(&sol.x[ni + FRAME * (k - 1)..ni + FRAME * k]);
-        moved(&mut data, &all_rows[c], &t);
+        data.moved(&all_rows[c], &t);
         frames[c] = t.compose(&frames[c]);
     }
     let chain = chain0.perturbed(&elements, &sol.x[..ni]);
     for c in (0..names.len()).filter(|c| !fitted.contains(c)) {
         let t = registration(&data, &all_rows[c], |q| chain.fk(q).p, &names[c], meta)?;
-        moved(&mut data, &all_rows[c], &t);
+        data.moved(&all_rows[c], &t);
         frames[c] = t.compose(&frames[c]);
     }
     Ok(Some(Alignment {
@@ -289,25 +272,25 @@ pub struct CampaignReport {
     pub converged: bool,
 }
 
-/// [`run::identify`] for logs with several campaigns: unless the base is fixed (every campaign
+/// [`pipeline::identify`] for logs with several campaigns: unless the base is fixed (every campaign
 /// measured in the robot's base frame), each campaign gets its own measurement frame ([`align`])
-/// before the identification. Logs with one campaign go straight to [`run::identify`].
+/// before the identification. Logs with one campaign go straight to [`pipeline::identify`].
 pub fn identify(
     robot: &Robot,
     params: &ParamSet,
     data: &Measurements,
     meta: &LogMeta,
     cfg: &Config,
-) -> Result<Outcome> {
+) -> Result<Identified> {
     let several = meta
         .campaigns
         .as_ref()
         .is_some_and(|c| super::cv::campaign_assignment(c).0.len() >= 2);
     if !several || cfg.base == BaseMode::Fixed {
-        return run::identify(robot, params, data, meta, cfg);
+        return pipeline::identify(robot, params, data, meta, cfg);
     }
     let mut ignored = Vec::new();
-    let (train, _) = run::split(data.len(), meta, cfg, &mut ignored)?;
+    let (train, _) = pipeline::split(data.len(), meta, cfg, &mut ignored)?;
     // The frames are found with the base free, whatever the base mode does afterwards.
     let (_, all) = robot.compile();
     let names = params.names();
@@ -319,9 +302,9 @@ pub fn identify(
     };
     let weight = cfg.orientation_weight.unwrap_or_else(|| robot.reach());
     let Some(a) = align(robot, &set, data, meta, &train, cfg, weight)? else {
-        return run::identify(robot, params, data, meta, cfg);
+        return pipeline::identify(robot, params, data, meta, cfg);
     };
-    let mut out = run::identify(robot, params, &a.data, meta, cfg)?;
+    let mut out = pipeline::identify(robot, params, &a.data, meta, cfg)?;
     let labels = meta.campaigns.as_deref().unwrap_or_default();
     let u = robot.units;
     let frames = a
@@ -349,7 +332,7 @@ pub fn identify(
         iterations: a.iterations,
         converged: a.converged,
     });
-    out.summary = run::summary(&out.report, robot);
+    out.summary = pipeline::summary(&out.report, robot);
     Ok(out)
 }
 

@@ -25,7 +25,7 @@
 //! [`FittedModel`] that predicts the tool frame for joints". [`ModelFitter`] is kincal's
 //! model, the chain with or without error-model terms ([`crate::model`]).
 
-use super::run::{self, BaseMode, Config};
+use super::pipeline::{self, BaseMode, Config};
 use crate::error::{Error, Result};
 use crate::kinematics::{register, Chain, Frame};
 use crate::measure::logs::LogMeta;
@@ -148,9 +148,9 @@ impl ModelFitter<'_> {
     }
 
     /// Which parameters the whole of `train` identifies: the identifiability analysis of
-    /// [`ModelFitter::fit_chain`] (and `run::fit`) on the same placed robot and parameter set,
+    /// [`ModelFitter::fit_chain`] (and `pipeline::fit`) on the same placed robot and parameter set,
     /// without the solve and the outlier search that follow it. A ladder rung needs only this on
-    /// the whole training split; its folds then fit what it identifies. Where `run::fit` would
+    /// the whole training split; its folds then fit what it identifies. Where `pipeline::fit` would
     /// stop with an error before or in the analysis (too few equations, nothing identifiable, a
     /// solver that cannot fit terms), or for the derivative-free solvers, this is the full fit,
     /// so the messages are the same.
@@ -166,7 +166,7 @@ impl ModelFitter<'_> {
             return full(self);
         }
         let rows: Vec<usize> = (0..train.len()).collect();
-        let (start, _) = run::place_base(self.robot, train, meta, &rows, self.cfg.base)?;
+        let (start, _) = pipeline::place_base(self.robot, train, meta, &rows, self.cfg.base)?;
         let mut set = self.geometric_set();
         let em = match self.terms.as_ref().filter(|t| !t.is_geometric()) {
             Some(spec) => {
@@ -182,7 +182,7 @@ impl ModelFitter<'_> {
         }
         let chain0 = start.chain();
         let zero = vec![0.0; set.len()];
-        // The problem `run::fit` analyses: no prior rows.
+        // The problem `pipeline::fit` analyses: no prior rows.
         let rank = match &em {
             Some(m) => {
                 let p = crate::model::ModelProblem::new(&chain0, m, &set, train, self.weight, 0.0);
@@ -205,7 +205,7 @@ impl ModelFitter<'_> {
     /// Fit on `train` (rows described by `meta`).
     pub fn fit_chain(&self, train: &Measurements, meta: &LogMeta) -> Result<FittedChain> {
         let rows: Vec<usize> = (0..train.len()).collect();
-        let (start, _) = run::place_base(self.robot, train, meta, &rows, self.cfg.base)?;
+        let (start, _) = pipeline::place_base(self.robot, train, meta, &rows, self.cfg.base)?;
         let geometric = self.geometric_set();
         let keep = |set: ParamSet| self.kept(set);
         // A fold of a ladder rung frees only what the whole training split identified: it needs
@@ -227,7 +227,7 @@ impl ModelFitter<'_> {
                     model: None,
                     ..self.cfg.clone()
                 };
-                run::fit(
+                pipeline::fit(
                     &start,
                     &keep(geometric),
                     train,
@@ -244,7 +244,7 @@ impl ModelFitter<'_> {
                     model: Some(em),
                     ..self.cfg.clone()
                 };
-                run::fit(&start, &keep(set), train, self.weight, &cfg, &meta.source)?
+                pipeline::fit(&start, &keep(set), train, self.weight, &cfg, &meta.source)?
             }
         };
         Ok(FittedChain {
@@ -259,9 +259,9 @@ impl ModelFitter<'_> {
 
 impl ModelFitter<'_> {
     /// Fit the parameters `set`, all taken as identifiable, from the placed robot `start`: the
-    /// configured solver and loss on the problem of `run::fit`, without its identifiability
+    /// configured solver and loss on the problem of `pipeline::fit`, without its identifiability
     /// analysis, outlier search or residual norms (the folds of a rung use only the fitted model).
-    /// Falls back to `run::fit` where there are fewer equations than parameters, for its message.
+    /// Falls back to `pipeline::fit` where there are fewer equations than parameters, for its message.
     fn fit_identified(
         &self,
         start: &Robot,
@@ -276,7 +276,7 @@ impl ModelFitter<'_> {
                 model,
                 ..self.cfg.clone()
             };
-            let r = run::fit(start, &set, train, self.weight, &cfg, &meta.source)?;
+            let r = pipeline::fit(start, &set, train, self.weight, &cfg, &meta.source)?;
             return Ok(FittedChain {
                 chain: r.chain,
                 model: r.model,
@@ -882,44 +882,6 @@ pub fn summary_lines(r: &CvReport, robot: &Robot) -> String {
         s.push_str(&line(c));
     }
     s
-}
-
-/// The measurements of several logs, one after the other; `None` when they mix points and poses.
-pub fn concat(parts: &[Measurements]) -> Option<Measurements> {
-    let first = parts.first()?;
-    match first {
-        Measurements::Points(p0) => {
-            let mut out = crate::measure::Points::new(p0.dof);
-            for p in parts {
-                let Measurements::Points(p) = p else {
-                    return None;
-                };
-                out.q.extend_from_slice(&p.q);
-                out.p.extend_from_slice(&p.p);
-            }
-            out.payload = crate::measure::points::concat_payload(parts.iter().map(|m| match m {
-                Measurements::Points(p) => (p.len(), p.payload.as_slice()),
-                Measurements::Poses(p) => (p.len(), p.payload.as_slice()),
-            }));
-            Some(Measurements::Points(out))
-        }
-        Measurements::Poses(p0) => {
-            let mut out = crate::measure::Poses::new(p0.dof);
-            for p in parts {
-                let Measurements::Poses(p) = p else {
-                    return None;
-                };
-                out.q.extend_from_slice(&p.q);
-                out.p.extend_from_slice(&p.p);
-                out.r.extend_from_slice(&p.r);
-            }
-            out.payload = crate::measure::points::concat_payload(parts.iter().map(|m| match m {
-                Measurements::Points(p) => (p.len(), p.payload.as_slice()),
-                Measurements::Poses(p) => (p.len(), p.payload.as_slice()),
-            }));
-            Some(Measurements::Poses(out))
-        }
-    }
 }
 
 #[cfg(test)]

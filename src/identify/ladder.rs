@@ -17,7 +17,7 @@
 //! rung on every fold.
 
 use super::cv::{self, CvReport, FittedChain, Fitter, ModelFitter};
-use super::run::Config;
+use super::pipeline::Config;
 use crate::error::Result;
 use crate::kinematics::Twist;
 use crate::measure::logs::LogMeta;

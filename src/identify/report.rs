@@ -1,7 +1,7 @@
 //! The `identify --report` JSON (SPEC.md "Reports"), with the fields SPEC.md shows first and in
 //! its order, and what else a technician needs after them. Numbers are in the robot file's units.
 
-use super::run::BaseMode;
+use super::pipeline::BaseMode;
 use crate::measure::MeasureKind;
 use crate::solve::identifiability::{Observability, Unidentifiable};
 pub use crate::solve::solver::Convergence;

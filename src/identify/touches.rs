@@ -14,8 +14,8 @@
 //!    touches) and after (the calibrated robot against the identified planes), on the training
 //!    and the held-out touches.
 
+use super::pipeline::{self, BaseMode, Identified};
 use super::report::{Correlation, Fit, ParameterEstimate, Report, SplitRecord, TestFit};
-use super::run::{self, BaseMode, Outcome};
 use crate::error::{Error, Location, Result};
 use crate::kinematics::Chain;
 use crate::measure::planes::linear::{self as planes_linear, PlanesLinearOptions};
@@ -53,8 +53,8 @@ pub struct PlanesConfig {
 impl PlanesConfig {
     /// The touch settings of an identification configuration: its solver, lm settings, ridge
     /// (as eq. 17's alpha of the plane models), split, loss and correlation threshold. The one place a
-    /// [`run::Config`] becomes a [`PlanesConfig`].
-    pub fn from_config(cfg: &run::Config) -> PlanesConfig {
+    /// [`pipeline::Config`] becomes a [`PlanesConfig`].
+    pub fn from_config(cfg: &pipeline::Config) -> PlanesConfig {
         PlanesConfig {
             solver: cfg.solver,
             lm: cfg.options.lm,
@@ -79,7 +79,7 @@ impl Default for PlanesConfig {
             train: None,
             seed: 0,
             robust: RobustOptions::default(),
-            correlation_threshold: run::Config::default().correlation_threshold,
+            correlation_threshold: pipeline::Config::default().correlation_threshold,
         }
     }
 }
@@ -186,16 +186,16 @@ pub fn identify_planes(
     planes: &Planes,
     touches: &Touches,
     cfg: &PlanesConfig,
-) -> Result<Outcome> {
+) -> Result<Identified> {
     let u = robot.units;
     let mut warnings = planes.warnings.clone();
-    let split_cfg = run::Config {
+    let split_cfg = pipeline::Config {
         train: cfg.train,
         seed: cfg.seed,
-        ..run::Config::default()
+        ..pipeline::Config::default()
     };
     let meta = &touches.meta;
-    let (train_idx, test_idx) = run::split(touches.len(), meta, &split_cfg, &mut warnings)?;
+    let (train_idx, test_idx) = pipeline::split(touches.len(), meta, &split_cfg, &mut warnings)?;
     let train = touches.subset(&train_idx);
     let test = (!test_idx.is_empty()).then(|| touches.subset(&test_idx));
     let chain0 = robot.chain();
@@ -381,8 +381,8 @@ pub fn identify_planes(
             lm::solve(p, x0, &cfg.lm)
         })?;
     let joints: Vec<&[f64]> = (0..train.len()).map(|i| train.joints(i)).collect();
-    let (status, outliers) = run::judge(
-        &run::Ending {
+    let (status, outliers) = pipeline::judge(
+        &pipeline::Ending {
             stop,
             norms_start: &norms_start,
             norms: &norms,
@@ -403,7 +403,7 @@ pub fn identify_planes(
         &meta.source,
         &mut warnings,
     );
-    let (cond, observability) = run::diagnostics(&normal, m);
+    let (cond, observability) = pipeline::diagnostics(&normal, m);
     // Held-out touches.
     let test_dev = test.as_ref().map(|t| {
         let b = per_plane(&chain0, &elements, &model, t, &x0, planes.len());
@@ -475,14 +475,14 @@ pub fn identify_planes(
         campaigns: None,
         ladder: None,
     };
-    let outcome = Outcome {
+    let outcome = Identified {
         calibrated: calibrated_vals,
         chain,
         model: None,
         report,
         summary: String::new(),
     };
-    let rows = run::Provenance {
+    let rows = pipeline::Provenance {
         source: &meta.source,
         planes: Some(&planes.source),
         split: SplitRecord {
@@ -494,7 +494,7 @@ pub fn identify_planes(
         train: &train_idx,
         test: &test_idx,
     };
-    run::conclude(
+    pipeline::conclude(
         robot,
         outcome,
         &rows,
@@ -534,7 +534,7 @@ fn duplicate_touch(t: &Touches) -> Option<(usize, usize)> {
 }
 
 /// Per-plane lines of the summary.
-/// The per-plane lines of a touch run's summary ([`run::summary`] appends them).
+/// The per-plane lines of a touch run's summary ([`pipeline::summary`] appends them).
 pub(crate) fn plane_summary(r: &Report, robot: &Robot) -> String {
     let lu = robot.units.length.name();
     let dl = robot.units.decimals(crate::units::Quantity::Length, 6);
@@ -584,11 +584,11 @@ mod tests {
     use crate::params;
     use crate::units::Units;
 
-    fn run_fit(text: &str, truth: &Robot, noise: f64, cfg: &PlanesConfig) -> Outcome {
+    fn run_fit(text: &str, truth: &Robot, noise: f64, cfg: &PlanesConfig) -> Identified {
         run_n(text, truth, 60, noise, cfg)
     }
 
-    fn run_n(text: &str, truth: &Robot, n: usize, noise: f64, cfg: &PlanesConfig) -> Outcome {
+    fn run_n(text: &str, truth: &Robot, n: usize, noise: f64, cfg: &PlanesConfig) -> Identified {
         let r = puma();
         let sel = params::select(&r, None, "test").unwrap();
         let planes = Planes::from_toml_str(text, "p.toml", Units::default()).unwrap();
@@ -596,7 +596,7 @@ mod tests {
         identify_planes(&r, &sel, &planes, &t, cfg).unwrap()
     }
 
-    fn held(o: &Outcome) -> Vec<&str> {
+    fn held(o: &Identified) -> Vec<&str> {
         o.report
             .unidentifiable
             .iter()

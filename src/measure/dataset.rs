@@ -4,7 +4,7 @@
 //! kind from here.
 
 use super::{PointProblem, Points, PoseProblem, Poses};
-use crate::kinematics::Chain;
+use crate::kinematics::{Chain, Frame};
 use crate::solve::Problem;
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -75,6 +75,66 @@ impl Measurements {
             Measurements::Poses(p) => p.p[i],
         }
     }
+    /// The measured positions (mm), as held.
+    pub fn positions(&self) -> &[Vector3<f64>] {
+        match self {
+            Measurements::Points(p) => &p.p,
+            Measurements::Poses(p) => &p.p,
+        }
+    }
+    /// Move the measurements of `rows` by `t` (points and, for poses, orientations).
+    pub fn moved(&mut self, rows: &[usize], t: &Frame) {
+        match self {
+            Measurements::Points(p) => {
+                for &i in rows {
+                    p.p[i] = t.transform_point(&p.p[i]);
+                }
+            }
+            Measurements::Poses(p) => {
+                for &i in rows {
+                    p.p[i] = t.transform_point(&p.p[i]);
+                    p.r[i] = t.r * p.r[i];
+                }
+            }
+        }
+    }
+    /// The measurements of several logs, one after the other; `None` when they mix points and poses.
+    pub fn concat(parts: &[Measurements]) -> Option<Measurements> {
+        let first = parts.first()?;
+        match first {
+            Measurements::Points(p0) => {
+                let mut out = Points::new(p0.dof);
+                for p in parts {
+                    let Measurements::Points(p) = p else {
+                        return None;
+                    };
+                    out.q.extend_from_slice(&p.q);
+                    out.p.extend_from_slice(&p.p);
+                }
+                out.payload = super::points::concat_payload(parts.iter().map(|m| match m {
+                    Measurements::Points(p) => (p.len(), p.payload.as_slice()),
+                    Measurements::Poses(p) => (p.len(), p.payload.as_slice()),
+                }));
+                Some(Measurements::Points(out))
+            }
+            Measurements::Poses(p0) => {
+                let mut out = Poses::new(p0.dof);
+                for p in parts {
+                    let Measurements::Poses(p) = p else {
+                        return None;
+                    };
+                    out.q.extend_from_slice(&p.q);
+                    out.p.extend_from_slice(&p.p);
+                    out.r.extend_from_slice(&p.r);
+                }
+                out.payload = super::points::concat_payload(parts.iter().map(|m| match m {
+                    Measurements::Points(p) => (p.len(), p.payload.as_slice()),
+                    Measurements::Poses(p) => (p.len(), p.payload.as_slice()),
+                }));
+                Some(Measurements::Poses(out))
+            }
+        }
+    }
     /// The payload of measurement `i` (a log's `payload` columns), or `None` for the robot
     /// file's.
     pub fn payload(&self, i: usize) -> Option<&crate::model::compliance::Payload> {
@@ -117,6 +177,7 @@ impl Measurements {
                 chain,
                 params,
                 data,
+                weight: 0.0,
             }),
             Measurements::Poses(data) => Box::new(PoseProblem {
                 chain,

@@ -1,11 +1,9 @@
 //! Measured tool points (laser tracker, measurement arm, controller TCP): three residuals each.
 
-use super::tool::{eval_tool, ToolMeasurements};
-use crate::kinematics::{Chain, Frame, Twist};
+use super::tool::ToolMeasurements;
+use crate::kinematics::{Frame, Twist};
 use crate::model::compliance::Payload;
-use crate::solve::Problem;
 use nalgebra::Vector3;
-use std::ops::Range;
 
 /// Joint readings paired with measured points, in internal units (mm, rad), stored flat.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -64,69 +62,15 @@ impl Points {
     }
 }
 
-/// Point residuals `p_model(x) - p_measured` for the chain elements `params` offset by `x`.
-pub struct PointProblem<'a> {
-    /// Nominal chain.
-    pub chain: &'a Chain,
-    /// Chain elements that are free.
-    pub params: Vec<usize>,
-    /// The measurements.
-    pub data: &'a Points,
-}
-
-impl Problem for PointProblem<'_> {
-    fn dim(&self) -> usize {
-        self.params.len()
-    }
-    fn blocks(&self) -> usize {
-        self.data.len()
-    }
-    fn max_rows(&self) -> usize {
-        3
-    }
-    fn eval(
-        &self,
-        x: &[f64],
-        range: Range<usize>,
-        want_jac: bool,
-        sink: &mut crate::solve::BlockSink,
-    ) {
-        eval_tool(
-            self.chain,
-            &self.params,
-            self.data,
-            0.0,
-            x,
-            range.map(|i| (i, i)),
-            want_jac,
-            sink,
-        );
-    }
-    fn eval_list(
-        &self,
-        x: &[f64],
-        blocks: &[usize],
-        want_jac: bool,
-        sink: &mut crate::solve::BlockSink,
-    ) {
-        eval_tool(
-            self.chain,
-            &self.params,
-            self.data,
-            0.0,
-            x,
-            blocks.iter().copied().enumerate(),
-            want_jac,
-            sink,
-        );
-    }
-    fn magnitude(&self) -> f64 {
-        crate::solve::largest_coordinate(&self.data.p)
-    }
-}
+/// Point residuals `p_model(x) - p_measured` for the chain elements `params` offset by `x`
+/// (`weight` unused: points have no orientation rows).
+pub type PointProblem<'a> = super::tool::ToolProblem<'a, Points>;
 
 impl ToolMeasurements for Points {
     const ROWS: usize = 3;
+    fn magnitude(&self, _weight: f64) -> f64 {
+        crate::solve::largest_coordinate(&self.p)
+    }
     fn len(&self) -> usize {
         self.p.len()
     }

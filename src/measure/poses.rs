@@ -3,12 +3,10 @@
 //! The orientation residual is the rotation vector of `R_model R_measured^T` (world frame), scaled
 //! by `weight` (mm per rad) so that position and orientation rows are commensurate.
 
-use super::tool::{eval_tool, ToolMeasurements};
-use crate::kinematics::{rotation_vector, Chain, Frame, Twist};
+use super::tool::ToolMeasurements;
+use crate::kinematics::{rotation_vector, Frame, Twist};
 use crate::model::compliance::Payload;
-use crate::solve::Problem;
 use nalgebra::{Matrix3, Vector3};
-use std::ops::Range;
 
 /// Joint readings paired with measured poses, internal units.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -67,72 +65,16 @@ impl Poses {
     }
 }
 
-/// Pose residuals for the chain elements `params` offset by `x`.
-pub struct PoseProblem<'a> {
-    /// Nominal chain.
-    pub chain: &'a Chain,
-    /// Chain elements that are free.
-    pub params: Vec<usize>,
-    /// The measurements.
-    pub data: &'a Poses,
-    /// Millimetres per radian for the orientation rows.
-    pub weight: f64,
-}
-
-impl Problem for PoseProblem<'_> {
-    fn dim(&self) -> usize {
-        self.params.len()
-    }
-    fn blocks(&self) -> usize {
-        self.data.len()
-    }
-    fn max_rows(&self) -> usize {
-        6
-    }
-    fn eval(
-        &self,
-        x: &[f64],
-        range: Range<usize>,
-        want_jac: bool,
-        sink: &mut crate::solve::BlockSink,
-    ) {
-        eval_tool(
-            self.chain,
-            &self.params,
-            self.data,
-            self.weight,
-            x,
-            range.map(|i| (i, i)),
-            want_jac,
-            sink,
-        );
-    }
-    fn eval_list(
-        &self,
-        x: &[f64],
-        blocks: &[usize],
-        want_jac: bool,
-        sink: &mut crate::solve::BlockSink,
-    ) {
-        eval_tool(
-            self.chain,
-            &self.params,
-            self.data,
-            self.weight,
-            x,
-            blocks.iter().copied().enumerate(),
-            want_jac,
-            sink,
-        );
-    }
-    fn magnitude(&self) -> f64 {
-        // Orientation rows are rotation vectors (at most pi) times the weight.
-        crate::solve::largest_coordinate(&self.data.p).max(std::f64::consts::PI * self.weight)
-    }
-}
+/// Pose residuals for the chain elements `params` offset by `x`; `weight` is millimetres per
+/// radian for the orientation rows.
+pub type PoseProblem<'a> = super::tool::ToolProblem<'a, Poses>;
 
 impl ToolMeasurements for Poses {
     const ROWS: usize = 6;
+    fn magnitude(&self, weight: f64) -> f64 {
+        // Orientation rows are rotation vectors (at most pi) times the weight.
+        crate::solve::largest_coordinate(&self.p).max(std::f64::consts::PI * weight)
+    }
     fn len(&self) -> usize {
         self.p.len()
     }

@@ -34,6 +34,7 @@ impl<'a> RegisteredPoints<'a> {
                 chain,
                 params,
                 data,
+                weight: 0.0,
             },
             fast,
         }

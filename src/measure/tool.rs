@@ -6,7 +6,8 @@
 //! Jacobian.
 
 use crate::kinematics::{Chain, Compiled, Frame, Twist};
-use crate::solve::BlockSink;
+use crate::solve::{BlockSink, Problem};
+use std::ops::Range;
 
 /// Measurements of the tool frame at known joints.
 pub trait ToolMeasurements: Sync {
@@ -27,6 +28,62 @@ pub trait ToolMeasurements: Sync {
     /// The Jacobian of the residual, row-major `ROWS x tw.len()`, from the tool twist of every
     /// free element.
     fn jacobian(tw: &[Twist], weight: f64, jac: &mut [f64]);
+    /// The largest residual coordinate magnitude to expect ([`Problem::magnitude`]) with the
+    /// orientation weight `weight`.
+    fn magnitude(&self, weight: f64) -> f64;
+}
+
+/// The least-squares problem of tool measurements `data` for the chain elements `params` of
+/// `chain`: one [`Problem`] for every kind of tool measurement ([`super::PointProblem`],
+/// [`super::PoseProblem`]), evaluated by [`eval_tool`].
+pub struct ToolProblem<'a, D> {
+    /// Nominal chain.
+    pub chain: &'a Chain,
+    /// Chain elements that are free.
+    pub params: Vec<usize>,
+    /// The measurements.
+    pub data: &'a D,
+    /// Millimetres per radian for orientation rows (unused by kinds without them).
+    pub weight: f64,
+}
+
+impl<D: ToolMeasurements> Problem for ToolProblem<'_, D> {
+    fn dim(&self) -> usize {
+        self.params.len()
+    }
+    fn blocks(&self) -> usize {
+        self.data.len()
+    }
+    fn max_rows(&self) -> usize {
+        D::ROWS
+    }
+    fn eval(&self, x: &[f64], range: Range<usize>, want_jac: bool, sink: &mut BlockSink) {
+        eval_tool(
+            self.chain,
+            &self.params,
+            self.data,
+            self.weight,
+            x,
+            range.map(|i| (i, i)),
+            want_jac,
+            sink,
+        );
+    }
+    fn eval_list(&self, x: &[f64], blocks: &[usize], want_jac: bool, sink: &mut BlockSink) {
+        eval_tool(
+            self.chain,
+            &self.params,
+            self.data,
+            self.weight,
+            x,
+            blocks.iter().copied().enumerate(),
+            want_jac,
+            sink,
+        );
+    }
+    fn magnitude(&self) -> f64 {
+        self.data.magnitude(self.weight)
+    }
 }
 
 /// [`crate::solve::Problem::eval`] (and `eval_list`) of tool measurements `data` for the chain

@@ -24,7 +24,7 @@ pub mod file;
 pub use file::{csv, read_configurations, Configurations};
 
 use crate::error::{Error, Result};
-use crate::identify::run::BaseMode;
+use crate::identify::pipeline::BaseMode;
 use crate::measure::{MeasureKind, Measurements};
 use crate::measure::{Points, Poses};
 use crate::params::ParamSet;
@@ -147,7 +147,7 @@ pub struct Setup {
 }
 
 /// The parameters identify frees for `mode`: `Identify` adds every base parameter,
-/// `Register` and `Fixed` remove them (the rule of [`crate::identify::run::identify`]).
+/// `Register` and `Fixed` remove them (the rule of [`crate::identify::pipeline::identify`]).
 pub fn effective_params(robot: &Robot, params: &ParamSet, mode: BaseMode) -> ParamSet {
     let (_, all) = robot.compile();
     let names = params.names();

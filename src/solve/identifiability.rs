@@ -219,16 +219,8 @@ fn indices(
     measurements: usize,
 ) -> (Vec<f64>, f64, Observability) {
     if kept.is_empty() {
-        return (
-            vec![],
-            f64::INFINITY,
-            Observability {
-                o1: 0.0,
-                o2: 0.0,
-                o3: 0.0,
-                o4: 0.0,
-            },
-        );
+        let (cond, obs) = observability(&[], measurements);
+        return (vec![], cond, obs);
     }
     let mut sv: Vec<f64> = match gram {
         Some(g) => DMatrix::from_fn(kept.len(), kept.len(), |i, j| g[(kept[i], kept[j])])
@@ -246,8 +238,25 @@ fn indices(
         }
     };
     sv.sort_by(|x, y| y.total_cmp(x));
-    let s1 = sv[0];
-    let sl = *sv.last().unwrap();
+    let (cond, obs) = observability(&sv, measurements);
+    (sv, cond, obs)
+}
+
+/// The condition number and the observability indices O1-O4 (module documentation) of the
+/// singular values `sv` of a column-scaled Jacobian, largest first, from `measurements`
+/// measurements; with no singular value, an infinite condition number and zero indices.
+pub fn observability(sv: &[f64], measurements: usize) -> (f64, Observability) {
+    let (Some(&s1), Some(&sl)) = (sv.first(), sv.last()) else {
+        return (
+            f64::INFINITY,
+            Observability {
+                o1: 0.0,
+                o2: 0.0,
+                o3: 0.0,
+                o4: 0.0,
+            },
+        );
+    };
     let l = sv.len() as f64;
     let o1 = sv.iter().map(|s| s.max(1e-300).ln()).sum::<f64>() / l;
     let obs = Observability {
@@ -256,7 +265,7 @@ fn indices(
         o3: sl,
         o4: sl * sl / s1,
     };
-    (sv, s1 / sl, obs)
+    (s1 / sl, obs)
 }
 
 /// The priority order of parameters for [`analyse`]: base, then tool, then joints base to tip,

@@ -304,7 +304,7 @@ pub fn solve(
         SolverKind::Linear => opts.linear.solve(problem, x0),
         SolverKind::De | SolverKind::Pso | SolverKind::Abc | SolverKind::Gsa => {
             Err(crate::error::Error::Failed(format!(
-                "--solver {} searches a box whose sides depend on each parameter's unit; it runs through run::identify (metaheuristic::identify_search)",
+                "--solver {} searches a box whose sides depend on each parameter's unit; it runs through pipeline::identify (metaheuristic::identify_search)",
                 kind.name()
             )))
         }

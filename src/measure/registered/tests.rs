@@ -82,6 +82,7 @@ fn registered_residuals_and_gradient() {
             chain: &chain,
             params: which.clone(),
             data: &pts,
+            weight: 0.0,
         },
         fast: None,
     };

@@ -31,7 +31,7 @@ use crate::solve::identifiability::{self, Observability, Unidentifiable};
 use crate::solve::lm::{column_scales, inverse_normal};
 use crate::solve::robust::{self, OutlierReport, RobustFit, RobustOptions};
 use crate::solve::solver::{Solution, SolverKind, SolverOptions, Stop};
-use crate::solve::Problem;
+use crate::solve::{map_chunks, Problem};
 use crate::units::Quantity;
 use nalgebra::{DMatrix, Vector3};
 use rand::seq::SliceRandom;
@@ -114,7 +114,7 @@ impl Default for Config {
 
 /// The result of [`identify`].
 #[derive(Debug, Clone)]
-pub struct Outcome {
+pub struct Identified {
     /// The report (SPEC.md shape).
     pub report: Report,
     /// The calibrated robot: nominal plus identified errors, in the file's units.
@@ -127,23 +127,16 @@ pub struct Outcome {
     pub summary: String,
 }
 
-impl Outcome {
+impl Identified {
     /// Whether the solver converged.
     pub fn converged(&self) -> bool {
         self.report.converged
     }
 }
 
-/// Run `f` over contiguous chunks of `0..n` (on all cores for large `n`) and collect in order.
-/// The chunks are fixed ([`crate::solve::map_chunks`]), not split by the number of cores, so sums over
-/// them are the same bytes on one core or many.
-fn par_chunks<T: Send>(n: usize, f: impl Fn(std::ops::Range<usize>) -> T + Sync) -> Vec<T> {
-    crate::solve::map_chunks(n, f)
-}
-
 /// Model tool points of every measurement.
 fn model_points(chain: &Chain, data: &Measurements) -> Vec<Vector3<f64>> {
-    par_chunks(data.len(), |r| {
+    map_chunks(data.len(), |r| {
         let mut c = Compiled::new(chain, &[]);
         r.map(|i| c.fk(data.joints(i)).p).collect::<Vec<_>>()
     })
@@ -159,7 +152,7 @@ fn error_sums(chain: &Chain, data: &Measurements) -> (f64, f64) {
 
 /// [`error_sums`] of a chain with its error model.
 fn error_sums_of(kin: &Kinematics, data: &Measurements) -> (f64, f64) {
-    par_chunks(data.len(), |r| {
+    map_chunks(data.len(), |r| {
         let (mut sp, mut sr) = (0.0, 0.0);
         // The chain alone compiled once per chunk (the same numbers as `kin.fk`).
         let mut compiled = kin.model.is_none().then(|| Compiled::new(&kin.chain, &[]));
@@ -291,10 +284,7 @@ pub(crate) fn place_base(
     let n = data.len();
     let mut model = model_points(&chain, data);
     // The measured points as held (no copy of a million of them).
-    let meas: &[Vector3<f64>] = match data {
-        Measurements::Points(p) => &p.p,
-        Measurements::Poses(p) => &p.p,
-    };
+    let meas = data.positions();
     let u = robot.units;
     let lu = u.length.name();
     // Scale: spread of the measured points against the spread of the model's.
@@ -497,29 +487,7 @@ pub fn diagnostics(n: &crate::solve::Normal, m: usize) -> (f64, Observability) {
         .map(|e| e.max(0.0).sqrt())
         .collect();
     sv.sort_by(|x, y| y.total_cmp(x));
-    if sv.is_empty() {
-        return (
-            f64::INFINITY,
-            Observability {
-                o1: 0.0,
-                o2: 0.0,
-                o3: 0.0,
-                o4: 0.0,
-            },
-        );
-    }
-    let (s1, sl) = (sv[0], sv[k - 1]);
-    let o1 = (sv.iter().map(|s| s.max(1e-300).ln()).sum::<f64>() / k as f64).exp()
-        / (m.max(1) as f64).sqrt();
-    (
-        s1 / sl,
-        Observability {
-            o1,
-            o2: sl / s1,
-            o3: sl,
-            o4: sl * sl / s1,
-        },
-    )
+    identifiability::observability(&sv, m)
 }
 
 /// Identify `robot`'s parameters `params` from `data` (rows described by `meta`).
@@ -529,7 +497,7 @@ pub fn identify(
     data: &Measurements,
     meta: &LogMeta,
     cfg: &Config,
-) -> Result<Outcome> {
+) -> Result<Identified> {
     let mut warnings = Vec::new();
     let (train_idx, test_idx) = split(data.len(), meta, cfg, &mut warnings)?;
     let owned_train;
@@ -923,7 +891,7 @@ pub fn identify(
             }
         }
     }
-    let outcome = Outcome {
+    let outcome = Identified {
         calibrated,
         model: result.model,
         chain: result.chain,
@@ -1070,12 +1038,12 @@ pub(crate) struct Provenance<'a> {
 /// identification on the kept rows with the `set` labels that keep the split.
 pub(crate) fn conclude(
     robot: &Robot,
-    mut outcome: Outcome,
+    mut outcome: Identified,
     from: &Provenance,
     drop_outliers: bool,
     outliers: &[robust::Outlier],
-    refit: impl FnOnce(&[usize], Vec<Split>) -> Result<Outcome>,
-) -> Result<Outcome> {
+    refit: impl FnOnce(&[usize], Vec<Split>) -> Result<Identified>,
+) -> Result<Identified> {
     outcome.summary = summary(&outcome.report, robot);
     let info = CalibrationRecord::new(
         robot,
