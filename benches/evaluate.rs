@@ -8,7 +8,7 @@
 
 mod common;
 
-use kincal::evaluate::{self, plot, report, BaseMode, Evaluation, Measured, ModelSpec};
+use kincal::evaluate::{self, plot, report, Evaluation, Measured, ModelSpec, Placement};
 use kincal::kinematics::Frame;
 use kincal::measure::logs::{LogMeta, Split};
 use kincal::robot::Robot;
@@ -70,12 +70,12 @@ fn main() {
             ModelSpec {
                 label: "nominal",
                 robot: &robot,
-                base: BaseMode::Register,
+                base: Placement::Register,
             },
             ModelSpec {
                 label: "calibrated",
                 robot: &cal,
-                base: BaseMode::Register,
+                base: Placement::Register,
             },
         ];
         let chain = robot.chain();

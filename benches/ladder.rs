@@ -3,7 +3,7 @@
 //! same points.
 //!
 //! `cargo bench --bench ladder` prints, for each fit, the median process CPU time and wall time
-//! of `run::identify` (the library pipeline, no CSV parsing or output files), and two ratios:
+//! of `pipeline::identify` (the library pipeline, no CSV parsing or output files), and two ratios:
 //! to the plain geometric fit of the same points (the physical reference: the same data, the
 //! chain alone), and to the previous release's figure recorded in docs/models.md for a real set
 //! of that size (`--model auto` on a random 20 % of the UR10 ipa series A, 2,382 points:
@@ -18,7 +18,7 @@
 mod common;
 
 use common::process_cpu_ns;
-use kincal::identify::run::{self, Config};
+use kincal::identify::pipeline::{self, Config};
 use kincal::measure::logs::LogMeta;
 use kincal::measure::Measurements;
 use kincal::measure::Points;
@@ -118,7 +118,7 @@ fn main() {
         .find_map(|a| a.parse().ok())
         .unwrap_or(3);
     let fit = |set: &params::ParamSet, cfg: &Config| {
-        let out = run::identify(&robot, set, &data, &meta, cfg).unwrap();
+        let out = pipeline::identify(&robot, set, &data, &meta, cfg).unwrap();
         assert!(out.converged());
         black_box(out.report.fit.rms_after);
         out
