@@ -671,3 +671,66 @@ fn compensate_outside_the_fitted_ranges_warns_and_completes() {
         assert!(!err.contains("panicked"), "{err}");
     }
 }
+
+/// The payload reaches the cross-validation folds, leave-campaign-out (two logs, one without the
+/// column: its rows carry no payload) and the `--model auto` ladder: noise-free, every held-out
+/// error is at the noise floor only if each fold's fit and prediction use each row's payload.
+#[test]
+fn payloads_reach_the_folds_the_campaigns_and_the_ladder() {
+    let dir = tempfile::tempdir().unwrap();
+    let q = configs(300, 11);
+    let (nominal, truth_path, _) = robots(dir.path(), &q);
+    let loaded = write(
+        dir.path(),
+        "loaded.csv",
+        &joints_payload_csv(&q[..200], &[2.0, 5.0]),
+    );
+    let a = write(
+        dir.path(),
+        "a.csv",
+        &stdout_of(&["fk", "--robot", &truth_path, &loaded]),
+    );
+    let bare = write(dir.path(), "bare.csv", &joints_csv(&q[200..]));
+    let b = write(
+        dir.path(),
+        "b.csv",
+        &stdout_of(&["fk", "--robot", &truth_path, &bare]),
+    );
+    let report = dir.path().join("r.json").display().to_string();
+    let cv = |args: &[&str]| {
+        let mut all = vec![
+            "identify",
+            "--robot",
+            &nominal,
+            "--ridge-maps",
+            "0",
+            "--params",
+            "default",
+            "--report",
+            &report,
+            "--seed",
+            "1",
+        ];
+        all.extend_from_slice(args);
+        let (code, _, err) = run_kincal(&all);
+        assert_eq!(code, 0, "{args:?}: {err}");
+        read_json(&report)
+    };
+    let held =
+        |r: &serde_json::Value, key: &str| r["cv"][key]["held_out"]["mean"].as_f64().unwrap();
+    let r = cv(&["--model", "geometric+compliance", "--cv", "4", &a]);
+    let k = held(&r, "k_fold");
+    assert!(k < 1e-5, "4-fold held-out mean {k} mm");
+    let r = cv(&["--model", "geometric+compliance", "--cv", "3", &a, &b]);
+    let (k, lco) = (held(&r, "k_fold"), held(&r, "leave_campaign_out"));
+    assert!(
+        k < 1e-5 && lco < 1e-5,
+        "k-fold {k} mm, leave-campaign-out {lco} mm"
+    );
+    // The ladder keeps compliance: with the payload it explains everything.
+    let r = cv(&["--model", "auto", "--cv", "3", &a]);
+    let chosen = r["ladder"]["model"].as_str().unwrap().to_string();
+    assert!(chosen.contains("compliance"), "chose {chosen}");
+    let k = held(&r, "k_fold");
+    assert!(k < 1e-4, "auto: held-out mean {k} mm ({chosen})");
+}

@@ -55,12 +55,12 @@ fn moved(data: &mut Measurements, rows: &[usize], t: &Frame) {
 fn registration(
     data: &Measurements,
     rows: &[usize],
-    model: impl Fn(&[f64]) -> Vector3<f64>,
+    model: impl Fn(usize) -> Vector3<f64>,
     label: &str,
     meta: &LogMeta,
 ) -> Result<Frame> {
     let meas: Vec<Vector3<f64>> = rows.iter().map(|&i| data.position(i)).collect();
-    let pred: Vec<Vector3<f64>> = rows.iter().map(|&i| model(data.joints(i))).collect();
+    let pred: Vec<Vector3<f64>> = rows.iter().map(|&i| model(i)).collect();
     register::rigid(&meas, &pred).ok_or_else(|| {
         Error::input(
             Location::file(&meta.source),
@@ -214,7 +214,13 @@ pub fn align(
         } else {
             &train_rows[c]
         };
-        let t = registration(&data, rows, |q| nominal.fk(q).p, &names[c], meta)?;
+        let t = registration(
+            &data,
+            rows,
+            |i| nominal.fk(data.joints(i)).p,
+            &names[c],
+            meta,
+        )?;
         moved(&mut data, &all_rows[c], &t);
         frames.push(t);
     }
@@ -229,12 +235,42 @@ pub fn align(
     };
     let first = run::fit(&start, set, &tdata, weight, &lm, &meta.source)?;
     let chain0 = start.chain();
-    let elements = first.identified.elements();
-    let inner = tdata.problem(&chain0, elements.clone(), weight);
+    // The frames are fitted with the chain and the gravity terms (compliance, tilts: few, and
+    // what a campaign with another payload deflects by); the maps stay at zero here.
+    let gravity_terms = |p: &crate::robot::Param| match (p.group, cfg.model.as_ref()) {
+        (ParamGroup::Term(_), Some(m)) => !m.terms[p.element].map,
+        (ParamGroup::Term(_), None) => false,
+        _ => true,
+    };
+    let frame_set = ParamSet {
+        params: (first.identified.params.iter())
+            .filter(|p| gravity_terms(p))
+            .cloned()
+            .collect(),
+    };
+    let model_problem = cfg
+        .model
+        .as_ref()
+        .filter(|_| {
+            frame_set
+                .params
+                .iter()
+                .any(|p| matches!(p.group, ParamGroup::Term(_)))
+        })
+        .map(|m| crate::model::ModelProblem::new(&chain0, m, &frame_set, &tdata, weight, 0.0));
+    let elements = frame_set.elements();
+    let geometric;
+    let inner: &dyn Problem = match &model_problem {
+        Some(p) => p,
+        None => {
+            geometric = tdata.problem(&chain0, elements.clone(), weight);
+            geometric.as_ref()
+        }
+    };
     // Block campaign numbers: the gauge campaign is 0, the others 1, 2, ... in order.
     let slot = |c: usize| fitted.iter().position(|&f| f == c).unwrap_or(0);
     let framed = Framed {
-        inner: inner.as_ref(),
+        inner,
         data: &tdata,
         campaign: train.iter().map(|&i| slot(of[i])).collect(),
         frames: fitted.len() - 1,
@@ -242,15 +278,30 @@ pub fn align(
     };
     let x0 = vec![0.0; framed.dim()];
     let sol = solver::solve(SolverKind::Lm, &framed, &x0, &lm.options)?;
-    let ni = elements.len();
+    let ni = frame_set.len();
     for (k, &c) in fitted.iter().enumerate().skip(1) {
         let t = frame_of(&sol.x[ni + FRAME * (k - 1)..ni + FRAME * k]);
         moved(&mut data, &all_rows[c], &t);
         frames[c] = t.compose(&frames[c]);
     }
-    let chain = chain0.perturbed(&elements, &sol.x[..ni]);
+    let kin = match (&model_problem, cfg.model.as_ref()) {
+        (Some(p), Some(m)) => {
+            let (chain, coef) = p.at(&sol.x[..ni]);
+            crate::model::Kinematics {
+                chain,
+                model: Some(crate::model::ErrorModel { coef, ..m.clone() }),
+            }
+        }
+        _ => crate::model::Kinematics::geometric(chain0.perturbed(&elements, &sol.x[..ni])),
+    };
     for c in (0..names.len()).filter(|c| !fitted.contains(c)) {
-        let t = registration(&data, &all_rows[c], |q| chain.fk(q).p, &names[c], meta)?;
+        let t = registration(
+            &data,
+            &all_rows[c],
+            |i| kin.fk_with(data.joints(i), data.payload(i)).p,
+            &names[c],
+            meta,
+        )?;
         moved(&mut data, &all_rows[c], &t);
         frames[c] = t.compose(&frames[c]);
     }
@@ -311,12 +362,21 @@ pub fn identify(
     // The frames are found with the base free, whatever the base mode does afterwards.
     let (_, all) = robot.compile();
     let names = params.names();
-    let set = ParamSet {
+    let mut set = ParamSet {
         params: all
             .into_iter()
             .filter(|p| p.group == ParamGroup::Base || names.contains(&p.name))
             .collect(),
     };
+    // With the gravity terms (compliance, tilts) of the model: a campaign under another payload
+    // deflects otherwise, and a frame fitted without them would take up the difference.
+    if let Some(m) = &cfg.model {
+        set.params.extend(
+            m.params()
+                .into_iter()
+                .filter(|p| !m.terms[p.element].map && names.contains(&p.name)),
+        );
+    }
     let weight = cfg.orientation_weight.unwrap_or_else(|| robot.reach());
     let Some(a) = align(robot, &set, data, meta, &train, cfg, weight)? else {
         return run::identify(robot, params, data, meta, cfg);
