@@ -8,11 +8,11 @@
 
 mod common;
 
-use kincal::identify::de::De;
 use kincal::kinematics::Frame;
 use kincal::measure::Points;
 use kincal::measure::RegisteredPoints;
 use kincal::robot::Robot;
+use kincal::solve::de::De;
 use kincal::solve::metaheuristic::{run_in_unit_cube, Bounds, MeanBlockNorm};
 use nalgebra::Vector3;
 use rand::SeedableRng;

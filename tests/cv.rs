@@ -244,8 +244,9 @@ fn bad_fold_counts_are_usage_errors() {
 // ---- The model ladder (library level: the truth carries error-model terms) ----
 
 use kincal::identify::ladder;
-use kincal::identify::run::{Config, Measurements};
+use kincal::identify::run::Config;
 use kincal::measure::logs::LogMeta;
+use kincal::measure::Measurements;
 use kincal::measure::Points;
 use kincal::model::{ErrorModel, ModelSpec, TermSpec};
 use rand::SeedableRng;
@@ -417,7 +418,7 @@ fn unmodelled_points(
 fn refitted_mean_error(fit: &kincal::identify::cv::FittedChain, data: &Measurements) -> f64 {
     use kincal::identify::cv::FittedModel;
     let pred: Vec<nalgebra::Vector3<f64>> = (0..data.len())
-        .map(|i| fit.tool_frame(data.joints(i)).p)
+        .map(|i| fit.tool_frame(data.joints(i), data.payload(i)).p)
         .collect();
     let meas: Vec<nalgebra::Vector3<f64>> = (0..data.len()).map(|i| data.position(i)).collect();
     let t = kincal::kinematics::register::rigid(&pred, &meas).unwrap();

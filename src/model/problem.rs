@@ -4,11 +4,11 @@
 //! `min |r|^2 + sum_k (w c_k)^2`).
 
 use super::{apply, ErrorModel};
-use crate::identify::run::Measurements;
-use crate::identify::{BlockSink, Problem};
 use crate::kinematics::{rotation_vector, Chain, Twist};
+use crate::measure::Measurements;
 use crate::params::ParamSet;
 use crate::robot::ParamGroup;
+use crate::solve::{BlockSink, Problem};
 use std::ops::Range;
 
 /// Point or pose residuals of `chain` with `model`; parameters `x` are offsets of the free chain
@@ -111,7 +111,7 @@ pub fn torque_scales(model: &ErrorModel, terms: &[usize], data: &Measurements) -
     }
     let mut basis = Vec::new();
     for i in 0..data.len() {
-        model.basis(data.joints(i), &mut basis);
+        model.basis_with(data.joints(i), data.payload(i), &mut basis);
         for &(t, phi) in &basis {
             if let Some(s) = col[t].and_then(|k| scale[k].as_mut()) {
                 *s = s.max(phi.abs());
@@ -149,6 +149,18 @@ impl Problem for ModelProblem<'_> {
     }
     fn eval_list(&self, x: &[f64], blocks: &[usize], want_jac: bool, sink: &mut BlockSink) {
         self.eval_blocks(x, blocks.iter().copied().enumerate(), want_jac, sink);
+    }
+    fn magnitude(&self) -> f64 {
+        let points = (0..self.data.len())
+            .map(|i| {
+                let p = self.data.position(i);
+                p.x.abs().max(p.y.abs()).max(p.z.abs())
+            })
+            .fold(0.0, f64::max);
+        match self.data {
+            Measurements::Points(_) => points,
+            Measurements::Poses(_) => points.max(std::f64::consts::PI * self.weight),
+        }
     }
 }
 
@@ -190,6 +202,7 @@ impl ModelProblem<'_> {
                 self.model,
                 &coef,
                 q,
+                self.data.payload(i),
                 &self.elements,
                 &free,
                 &mut which,
