@@ -754,7 +754,20 @@ pub fn identify(
             .cloned()
             .collect(),
     };
-    let tmeta = meta.subset(&train_idx);
+    // The outliers' rows only (not a copy of every training row's line and id).
+    let outlier_meta = meta.subset(
+        &result
+            .outliers
+            .iter()
+            .map(|o| train_idx[o.block])
+            .collect::<Vec<_>>(),
+    );
+    let renumbered: Vec<robust::Outlier> = result
+        .outliers
+        .iter()
+        .enumerate()
+        .map(|(k, o)| robust::Outlier { block: k, ..*o })
+        .collect();
     let (status, outliers) = judge(
         &Ending {
             stop: sol.stop,
@@ -767,9 +780,9 @@ pub fn identify(
             elements: &geometric.elements(),
             names: &geometric.names(),
             joints: &joints,
-            outliers: &result.outliers,
-            lines: &tmeta.lines,
-            ids: tmeta.ids.as_deref(),
+            outliers: &renumbered,
+            lines: &outlier_meta.lines,
+            ids: outlier_meta.ids.as_deref(),
         },
         robot,
         cfg.solver,
