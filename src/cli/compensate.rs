@@ -319,7 +319,7 @@ pub fn run(a: CompensateArgs) -> Result<()> {
 fn payload_warning(cal: &Robot, has_payload: bool, source: &str) {
     let kin = crate::model::record::kinematics(cal);
     if let Some(w) =
-        crate::measure::payload::unused_warning(has_payload, kin.model.as_ref(), source)
+        crate::model::compliance::unused_warning(has_payload, kin.model.as_ref(), source)
     {
         crate::io::diag::warn(&w);
     }

@@ -229,7 +229,7 @@ pub fn run(a: EvaluateArgs) -> Result<()> {
             }
             let last = calibrated.as_ref().unwrap_or(&nominal);
             let kin = crate::model::record::kinematics(last);
-            if let Some(w) = crate::measure::payload::unused_warning(
+            if let Some(w) = crate::model::compliance::unused_warning(
                 !data.payload.is_empty(),
                 kin.model.as_ref(),
                 &table.source,

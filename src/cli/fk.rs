@@ -64,7 +64,7 @@ pub fn run(a: FkArgs) -> Result<()> {
 fn fk_csv(robot: &Robot, table: &io::Table) -> Result<String> {
     let kin = crate::model::record::kinematics(robot);
     let payload = crate::measure::payload::payload_column(table, robot)?;
-    if let Some(w) = crate::measure::payload::unused_warning(
+    if let Some(w) = crate::model::compliance::unused_warning(
         !payload.is_empty(),
         kin.model.as_ref(),
         &table.source,

@@ -615,7 +615,7 @@ pub fn run(a: IdentifyArgs) -> Result<()> {
         Some(data.subset(&test))
     };
     let outcome = crate::identify::campaigns::identify(&robot, &set, &data, &meta, &cfg)?;
-    if let Some(w) = crate::measure::payload::unused_warning(
+    if let Some(w) = crate::model::compliance::unused_warning(
         data.has_payload(),
         outcome.model.as_ref(),
         &meta.source,

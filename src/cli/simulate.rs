@@ -405,7 +405,7 @@ pub fn run(a: SimulateArgs) -> Result<()> {
         first_id: 1,
         regions: labels_vec.as_deref(),
     };
-    if let Some(w) = crate::measure::payload::unused_warning(
+    if let Some(w) = crate::model::compliance::unused_warning(
         !planned.payload.is_empty(),
         kin.model.as_ref(),
         &planned.source,

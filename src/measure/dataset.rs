@@ -137,7 +137,7 @@ impl Measurements {
     }
     /// The payload of measurement `i` (a log's `payload` columns), or `None` for the robot
     /// file's.
-    pub fn payload(&self, i: usize) -> Option<&crate::model::compliance::Payload> {
+    pub fn payload(&self, i: usize) -> Option<&crate::measure::payload::Payload> {
         match self {
             Measurements::Points(p) => p.payload(i),
             Measurements::Poses(p) => p.payload(i),

@@ -5,9 +5,22 @@
 
 use crate::error::{Error, Location, Result};
 use crate::io::Table;
-use crate::model::compliance::{Payload, MAX_MASS};
 use crate::robot::Robot;
 use nalgebra::Vector3;
+
+/// A payload: a mass (kg) at a centre (mm) in the tool frame, from `[model.payload]` or a log
+/// row's `payload`, `payload_x`, `payload_y`, `payload_z` columns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Payload {
+    /// Its mass (kg).
+    pub mass: f64,
+    /// Its centre in the tool frame (mm).
+    pub centre: Vector3<f64>,
+}
+
+/// The largest mass (kg) a payload or link may have: 100 t, more than any robot carries or
+/// weighs; a larger value is a unit or column mistake.
+pub const MAX_MASS: f64 = 1e5;
 
 /// The payload columns a log may have: the mass, then the centre.
 pub const PAYLOAD_COLUMNS: [&str; 4] = ["payload", "payload_x", "payload_y", "payload_z"];
@@ -133,26 +146,4 @@ impl RowCheck {
         }
         Ok(Payload { mass, centre })
     }
-}
-
-/// The warning for a log with a payload column whose model does not use it (no compliance or
-/// tilt terms, or compliance with lumped unit masses), naming what to change; `None` when the
-/// model uses it or the log has none.
-pub fn unused_warning(
-    has_payload: bool,
-    model: Option<&crate::model::ErrorModel>,
-    source: &str,
-) -> Option<String> {
-    if !has_payload || model.is_some_and(|m| m.uses_payload()) {
-        return None;
-    }
-    let why = match model {
-        Some(m) if !m.carries_payload && m.terms.iter().any(|t| !t.map) => {
-            "its compliance uses lumped unit masses (give the links' 'mass' and 'com', or a [model.payload], in the robot file)"
-        }
-        _ => "the model has no compliance or tilt term (add compliance to --model or [model] terms)",
-    };
-    Some(format!(
-        "{source}: the 'payload' column has no effect: {why}"
-    ))
 }

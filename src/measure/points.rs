@@ -2,7 +2,7 @@
 
 use super::tool::ToolMeasurements;
 use crate::kinematics::{Frame, Twist};
-use crate::model::compliance::Payload;
+use crate::measure::payload::Payload;
 use nalgebra::Vector3;
 
 /// Joint readings paired with measured points, in internal units (mm, rad), stored flat.

@@ -5,7 +5,7 @@
 
 use super::tool::ToolMeasurements;
 use crate::kinematics::{rotation_vector, Frame, Twist};
-use crate::model::compliance::Payload;
+use crate::measure::payload::Payload;
 use nalgebra::{Matrix3, Vector3};
 
 /// Joint readings paired with measured poses, internal units.

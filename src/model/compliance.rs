@@ -37,15 +37,9 @@ pub struct Mass {
     pub mass: f64,
 }
 
-/// A payload: a mass (kg) at a centre (mm) in the tool frame, from `[model.payload]` or a log
-/// row's `payload`, `payload_x`, `payload_y`, `payload_z` columns.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Payload {
-    /// Its mass (kg).
-    pub mass: f64,
-    /// Its centre in the tool frame (mm).
-    pub centre: Vector3<f64>,
-}
+/// The payload type and mass bound live with the log columns that carry them
+/// ([`crate::measure::payload`]), below this module.
+pub use crate::measure::payload::{Payload, MAX_MASS};
 
 impl Payload {
     /// The payload as a mass at the tool.
@@ -57,10 +51,6 @@ impl Payload {
         }
     }
 }
-
-/// The largest mass (kg) a payload or link may have: 100 t, more than any robot carries or
-/// weighs; a larger value is a unit or column mistake.
-pub const MAX_MASS: f64 = 1e5;
 
 /// The nominal chain torques are computed on: the robot without its base, and where each joint's
 /// row ends.
@@ -139,4 +129,26 @@ impl GravityChain {
         }
         tau
     }
+}
+
+/// The warning for a log with a payload column whose model does not use it (no compliance or
+/// tilt terms, or compliance with lumped unit masses), naming what to change; `None` when the
+/// model uses it or the log has none.
+pub fn unused_warning(
+    has_payload: bool,
+    model: Option<&super::ErrorModel>,
+    source: &str,
+) -> Option<String> {
+    if !has_payload || model.is_some_and(|m| m.uses_payload()) {
+        return None;
+    }
+    let why = match model {
+        Some(m) if !m.carries_payload && m.terms.iter().any(|t| !t.map) => {
+            "its compliance uses lumped unit masses (give the links' 'mass' and 'com', or a [model.payload], in the robot file)"
+        }
+        _ => "the model has no compliance or tilt term (add compliance to --model or [model] terms)",
+    };
+    Some(format!(
+        "{source}: the 'payload' column has no effect: {why}"
+    ))
 }
