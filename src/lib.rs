@@ -27,6 +27,7 @@ pub mod io;
 pub mod kinematics;
 pub mod measure;
 pub mod model;
+pub mod parallel;
 pub mod params;
 pub mod plan;
 pub mod report;
