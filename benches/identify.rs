@@ -12,7 +12,6 @@
 
 mod common;
 
-use common::process_cpu_ns;
 use kincal::identify::pipeline::{self, Config};
 use kincal::kinematics::Compiled;
 use kincal::measure::logs::LogMeta;
@@ -24,22 +23,6 @@ use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 use std::hint::black_box;
-use std::time::Instant;
-
-/// Median (CPU s, wall s) of `samples` runs of `f`.
-fn median(samples: usize, mut f: impl FnMut()) -> (f64, f64) {
-    let mut cpu = Vec::new();
-    let mut wall = Vec::new();
-    for _ in 0..samples {
-        let (c, w) = (process_cpu_ns(), Instant::now());
-        f();
-        cpu.push((process_cpu_ns() - c) * 1e-9);
-        wall.push(w.elapsed().as_secs_f64());
-    }
-    cpu.sort_by(f64::total_cmp);
-    wall.sort_by(f64::total_cmp);
-    (cpu[samples / 2], wall[samples / 2])
-}
 
 fn setup(n: usize) -> (Robot, params::ParamSet, Measurements, LogMeta) {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/ur5.toml");
@@ -97,7 +80,7 @@ fn main() {
         } else {
             21
         };
-        let (cpu, wall) = median(samples, || {
+        let (wall, cpu) = common::median(samples, || {
             let out = pipeline::identify(&robot, &set, &data, &meta, &Config::default()).unwrap();
             assert!(out.converged());
             black_box(out.report.fit.rms_after);
@@ -108,7 +91,7 @@ fn main() {
         };
         let chain = robot.chain();
         let which = set.elements();
-        let (pass, _) = median(samples, || {
+        let (_, pass) = common::median(samples, || {
             let mut comp = Compiled::new(&chain, &which);
             let mut jac = vec![0.0; 3 * which.len()];
             let mut acc = 0.0;

@@ -17,7 +17,6 @@
 
 mod common;
 
-use common::process_cpu_ns;
 use kincal::identify::pipeline::{self, Config};
 use kincal::measure::logs::LogMeta;
 use kincal::measure::Measurements;
@@ -29,7 +28,6 @@ use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use std::hint::black_box;
-use std::time::Instant;
 
 /// The previous release's CPU seconds for `--model auto` on 2,382 real UR10 points
 /// (docs/models.md, issue #18).
@@ -47,21 +45,6 @@ const RANGES_DEG: [[f64; 2]; 6] = [
     [-133.9, 127.5],
     [-180.0, 179.9],
 ];
-
-/// Median (CPU s, wall s) of `samples` runs of `f`.
-fn median(samples: usize, mut f: impl FnMut()) -> (f64, f64) {
-    let mut cpu = Vec::new();
-    let mut wall = Vec::new();
-    for _ in 0..samples {
-        let (c, w) = (process_cpu_ns(), Instant::now());
-        f();
-        cpu.push((process_cpu_ns() - c) * 1e-9);
-        wall.push(w.elapsed().as_secs_f64());
-    }
-    cpu.sort_by(f64::total_cmp);
-    wall.sort_by(f64::total_cmp);
-    (cpu[samples / 2], wall[samples / 2])
-}
 
 fn setup(n: usize) -> (Robot, params::ParamSet, Measurements, LogMeta) {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/ur10.toml");
@@ -125,7 +108,7 @@ fn main() {
     };
     // The plain geometric fit: the physical reference.
     let geometric = Config::default();
-    let (geo_cpu, geo_wall) = median(samples, || {
+    let (geo_wall, geo_cpu) = common::median(samples, || {
         fit(&set, &geometric);
     });
     // A fixed model with maps.
@@ -137,7 +120,7 @@ fn main() {
         ..Config::default()
     };
     let mut fixed_params = 0;
-    let (fix_cpu, fix_wall) = median(samples, || {
+    let (fix_wall, fix_cpu) = common::median(samples, || {
         fixed_params = fit(&fixed_set, &fixed).report.parameters.len();
     });
     // The whole ladder, 5-fold.
@@ -147,7 +130,7 @@ fn main() {
         ..Config::default()
     };
     let mut chosen = String::new();
-    let (lad_cpu, lad_wall) = median(samples, || {
+    let (lad_wall, lad_cpu) = common::median(samples, || {
         let out = fit(&set, &auto);
         chosen = out.report.ladder.as_ref().map_or(String::new(), |l| {
             format!("{} ({} parameters)", l.model, l.rungs[l.chosen].parameters)
