@@ -99,20 +99,7 @@ fn tilts_are_identified_read_back_and_compensated_by_both_methods() {
         assert!(names.contains(&n), "{n} not among {names:?}");
     }
     // Read back on fresh configurations inside the fitted ranges.
-    let lo_hi = |j: usize| {
-        let lo = q.iter().map(|c| c[j]).fold(f64::INFINITY, f64::min);
-        let hi = q.iter().map(|c| c[j]).fold(f64::NEG_INFINITY, f64::max);
-        (lo, hi)
-    };
-    let fresh: Vec<Vec<f64>> = configs(40, 2)
-        .into_iter()
-        .filter(|r| {
-            (0..6).all(|j| {
-                let (lo, hi) = lo_hi(j);
-                r[j] >= lo && r[j] <= hi
-            })
-        })
-        .collect();
+    let fresh: Vec<Vec<f64>> = inside_ranges(configs(40, 2), &q);
     assert!(fresh.len() > 20);
     let fresh_joints = write(dir.path(), "fresh.csv", &joints_csv(&fresh));
     let d = max_distance(
@@ -156,16 +143,7 @@ fn compensate_a_truth_with_maps_and_compliance_by_pose_redefinition() {
     let q = configs(200, 3);
     let spec = "geometric+compliance+harmonics:1,3@2+spline:25@1-5";
     let truth_path = write(dir.path(), "truth.toml", &truth(&q, spec).to_toml_string());
-    let inside: Vec<Vec<f64>> = configs(30, 4)
-        .into_iter()
-        .filter(|r| {
-            (0..6).all(|j| {
-                let lo = q.iter().map(|c| c[j]).fold(f64::INFINITY, f64::min);
-                let hi = q.iter().map(|c| c[j]).fold(f64::NEG_INFINITY, f64::max);
-                r[j] >= lo && r[j] <= hi
-            })
-        })
-        .collect();
+    let inside: Vec<Vec<f64>> = inside_ranges(configs(30, 4), &q);
     assert!(inside.len() > 10);
     let (targets, poses) = targets(dir.path(), &truth_path, &inside);
     let (d, dr, err) = landing(

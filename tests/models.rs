@@ -83,17 +83,7 @@ fn a_robot_with_maps_and_compliance_is_recovered_read_back_and_compensated() {
     let back = stdout_of(&["fk", "--robot", &cal, &joints]);
     let d = max_distance(&xyz(&back), &xyz(&log_text));
     assert!(d < 1e-6, "read-back fk differs from the truth by {d} mm");
-    let fresh: Vec<Vec<f64>> = configs(50, 2)
-        .into_iter()
-        .filter(|r| {
-            // Inside the fitted ranges of every joint.
-            (0..6).all(|j| {
-                let lo = q.iter().map(|c| c[j]).fold(f64::INFINITY, f64::min);
-                let hi = q.iter().map(|c| c[j]).fold(f64::NEG_INFINITY, f64::max);
-                r[j] >= lo && r[j] <= hi
-            })
-        })
-        .collect();
+    let fresh: Vec<Vec<f64>> = inside_ranges(configs(50, 2), &q);
     assert!(fresh.len() > 30);
     let fresh_joints = write(dir.path(), "fresh.csv", &joints_csv(&fresh));
     let truth_fresh = stdout_of(&["fk", "--robot", &truth_path, &fresh_joints]);

@@ -194,16 +194,7 @@ fn per_row_payloads_are_identified_matter_on_other_payloads_and_are_compensated(
     );
 
     // Held-out rows with another payload (8 kg), inside the fitted ranges.
-    let fresh: Vec<Vec<f64>> = configs(60, 2)
-        .into_iter()
-        .filter(|r| {
-            (0..6).all(|j| {
-                let lo = q.iter().map(|c| c[j]).fold(f64::INFINITY, f64::min);
-                let hi = q.iter().map(|c| c[j]).fold(f64::NEG_INFINITY, f64::max);
-                r[j] >= lo && r[j] <= hi
-            })
-        })
-        .collect();
+    let fresh: Vec<Vec<f64>> = inside_ranges(configs(60, 2), &q);
     assert!(fresh.len() > 30);
     let heavy = write(dir.path(), "heavy.csv", &joints_payload_csv(&fresh, &[8.0]));
     let plain = write(dir.path(), "plain.csv", &joints_csv(&fresh));

@@ -26,6 +26,30 @@ pub fn configs(n: usize, seed: u64) -> Vec<Vec<f64>> {
         .collect()
 }
 
+/// The configurations of `candidates` inside the joint ranges `fitted` spans (every joint).
+pub fn inside_ranges(candidates: Vec<Vec<f64>>, fitted: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let n = fitted.first().map_or(0, |c| c.len());
+    let lo_hi: Vec<(f64, f64)> = (0..n)
+        .map(|j| {
+            let lo = fitted.iter().map(|c| c[j]).fold(f64::INFINITY, f64::min);
+            let hi = fitted
+                .iter()
+                .map(|c| c[j])
+                .fold(f64::NEG_INFINITY, f64::max);
+            (lo, hi)
+        })
+        .collect();
+    candidates
+        .into_iter()
+        .filter(|r| {
+            lo_hi
+                .iter()
+                .enumerate()
+                .all(|(j, &(lo, hi))| r[j] >= lo && r[j] <= hi)
+        })
+        .collect()
+}
+
 pub fn joints_csv(q: &[Vec<f64>]) -> String {
     let mut s = String::from("q1,q2,q3,q4,q5,q6\n");
     for r in q {
