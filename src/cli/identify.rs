@@ -5,7 +5,6 @@ use super::logargs::LogArgs;
 use crate::error::{Error, Result};
 use crate::identify::pipeline::{self, BaseMode, Config};
 use crate::identify::report::Status;
-use crate::identify::touches::{identify_planes, PlanesConfig};
 use crate::io::{Input, Output, OutputTarget};
 use crate::measure::logs::{points_taking_text, poses_taking_text, read_log_table_with, LogMeta};
 use crate::measure::planes::{read_touches_with, Planes};
@@ -588,8 +587,11 @@ pub fn run(a: IdentifyArgs) -> Result<()> {
         }
         let planes = Planes::from_file(pf, robot.units)?;
         let touches = read_touches_with(&input, &robot, &planes, &format)?;
-        let pcfg = PlanesConfig::from_config(&cfg);
-        let outcome = identify_planes(&robot, &set, &planes, &touches, &pcfg)?;
+        let input = pipeline::Input::Touches {
+            planes: &planes,
+            touches: &touches,
+        };
+        let outcome = pipeline::run(&robot, &set, input, &cfg)?;
         return write_outcome(&a, outcome);
     }
     let (data, meta) = read_logs(&a, &robot, &format, cfg.base == BaseMode::Fixed)?;
@@ -614,7 +616,11 @@ pub fn run(a: IdentifyArgs) -> Result<()> {
         }
         Some(data.subset(&test))
     };
-    let outcome = crate::identify::campaigns::identify(&robot, &set, &data, &meta, &cfg)?;
+    let input = pipeline::Input::Log {
+        data: &data,
+        meta: &meta,
+    };
+    let outcome = pipeline::run(&robot, &set, input, &cfg)?;
     if let Some(w) = crate::model::compliance::unused_warning(
         data.has_payload(),
         outcome.model.as_ref(),

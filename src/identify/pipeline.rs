@@ -52,6 +52,66 @@ pub enum BaseMode {
     Fixed,
 }
 
+impl BaseMode {
+    /// The parameters identify frees from `params` in this mode, and the note of what changed:
+    /// `Identify` adds every base parameter (the measurement frame is unknown), `Register` and
+    /// `Fixed` remove them (the frame is the registration's or the file's). The one rule of the
+    /// base-frame set-up, for identify and for `kincal plan`.
+    pub fn free_parameters(self, robot: &Robot, params: &ParamSet) -> (ParamSet, Option<String>) {
+        let (_, all_params) = robot.compile();
+        let mut set = params.clone();
+        let mut note = None;
+        match self {
+            BaseMode::Identify => {
+                let missing: Vec<String> = all_params
+                    .iter()
+                    .filter(|p| p.group == ParamGroup::Base && set.position(&p.name).is_none())
+                    .map(|p| p.name.clone())
+                    .collect();
+                if !missing.is_empty() {
+                    note = Some(format!(
+                        "{} added to the free parameters: the measurement frame is unknown (give --base fixed if the measurements are in the robot's base frame, or --base register to hold it at the registration)",
+                        missing.join(", ")
+                    ));
+                    let names: Vec<String> = set.names();
+                    let terms = set
+                        .params
+                        .iter()
+                        .filter(|p| matches!(p.group, ParamGroup::Term(_)))
+                        .cloned();
+                    set = ParamSet {
+                        params: all_params
+                            .iter()
+                            .filter(|p| names.contains(&p.name) || missing.contains(&p.name))
+                            .cloned()
+                            .chain(terms)
+                            .collect(),
+                    };
+                }
+            }
+            BaseMode::Register | BaseMode::Fixed => {
+                if set.has_base() {
+                    note = Some(format!(
+                        "base parameters held {}: --base {} (give --base identify to identify them)",
+                        if self == BaseMode::Fixed {
+                            "at the robot file's base"
+                        } else {
+                            "at the registration"
+                        },
+                        if self == BaseMode::Fixed {
+                            "fixed"
+                        } else {
+                            "register"
+                        }
+                    ));
+                    set.params.retain(|p| p.group != ParamGroup::Base);
+                }
+            }
+        }
+        (set, note)
+    }
+}
+
 /// A validated identification configuration.
 #[derive(Debug, Clone)]
 pub struct Config {
@@ -490,6 +550,53 @@ pub fn diagnostics(n: &crate::solve::Normal, m: usize) -> (f64, Observability) {
     identifiability::observability(&sv, m)
 }
 
+/// The measurements of one identification, their kind a value: a point or pose log, or probe
+/// touches on planes.
+#[derive(Debug, Clone, Copy)]
+pub enum Input<'a> {
+    /// A point or pose log (one or several campaigns).
+    Log {
+        /// Its measurements.
+        data: &'a Measurements,
+        /// Its rows.
+        meta: &'a LogMeta,
+    },
+    /// A touch log and its plane file.
+    Touches {
+        /// The planes.
+        planes: &'a crate::measure::planes::Planes,
+        /// The touches.
+        touches: &'a crate::measure::planes::Touches,
+    },
+}
+
+impl Input<'_> {
+    /// What was measured.
+    pub fn kind(&self) -> MeasureKind {
+        match self {
+            Input::Log { data, .. } => data.kind(),
+            Input::Touches { .. } => MeasureKind::Planes,
+        }
+    }
+}
+
+/// Identify `robot`'s parameters `params` from any measurements: the one entry of `kincal
+/// identify`. Each kind's front half ([`identify`] through [`super::campaigns::identify`] for
+/// logs, [`super::touches::identify_planes`] for touches) reads, splits, checks, places the frame,
+/// analyses identifiability, solves and computes the statistics; [`finish`] is their one back half.
+pub fn run(robot: &Robot, params: &ParamSet, input: Input, cfg: &Config) -> Result<Identified> {
+    match input {
+        Input::Log { data, meta } => super::campaigns::identify(robot, params, data, meta, cfg),
+        Input::Touches { planes, touches } => super::touches::identify_planes(
+            robot,
+            params,
+            planes,
+            touches,
+            &super::touches::PlanesConfig::from_config(cfg),
+        ),
+    }
+}
+
 /// Identify `robot`'s parameters `params` from `data` (rows described by `meta`).
 pub fn identify(
     robot: &Robot,
@@ -526,54 +633,8 @@ pub fn identify(
     let weight = cfg.orientation_weight.unwrap_or_else(|| robot.reach());
     // The effective parameter set for the base mode.
     let (_, all_params) = robot.compile();
-    let mut set = params.clone();
-    match cfg.base {
-        BaseMode::Identify => {
-            let missing: Vec<String> = all_params
-                .iter()
-                .filter(|p| p.group == ParamGroup::Base && set.position(&p.name).is_none())
-                .map(|p| p.name.clone())
-                .collect();
-            if !missing.is_empty() {
-                warnings.push(format!(
-                    "{} added to the free parameters: the measurement frame is unknown (give --base fixed if the measurements are in the robot's base frame, or --base register to hold it at the registration)",
-                    missing.join(", ")
-                ));
-                let names: Vec<String> = set.names();
-                let terms = set
-                    .params
-                    .iter()
-                    .filter(|p| matches!(p.group, ParamGroup::Term(_)))
-                    .cloned();
-                set = ParamSet {
-                    params: all_params
-                        .iter()
-                        .filter(|p| names.contains(&p.name) || missing.contains(&p.name))
-                        .cloned()
-                        .chain(terms)
-                        .collect(),
-                };
-            }
-        }
-        BaseMode::Register | BaseMode::Fixed => {
-            if set.has_base() {
-                warnings.push(format!(
-                    "base parameters held {}: --base {} (give --base identify to identify them)",
-                    if cfg.base == BaseMode::Fixed {
-                        "at the robot file's base"
-                    } else {
-                        "at the registration"
-                    },
-                    if cfg.base == BaseMode::Fixed {
-                        "fixed"
-                    } else {
-                        "register"
-                    }
-                ));
-                set.params.retain(|p| p.group != ParamGroup::Base);
-            }
-        }
-    }
+    let (mut set, note) = cfg.base.free_parameters(robot, params);
+    warnings.extend(note);
     if set.is_empty() {
         return Err(Error::Usage("no free parameters to identify".into()));
     }
@@ -768,30 +829,25 @@ pub fn identify(
         .enumerate()
         .map(|(k, o)| robust::Outlier { block: k, ..*o })
         .collect();
-    let (status, outliers) = judge(
-        &Ending {
-            stop: sol.stop,
-            norms_start: &result.norms_start,
-            norms: &result.norms,
-            robust_fit: result.robust,
-            rms: (rms(sp0), rms(sp1)),
-            start: &start_chain,
-            chain: &result.chain,
-            elements: &geometric.elements(),
-            names: &geometric.names(),
-            joints: &joints,
-            outliers: &renumbered,
-            lines: &outlier_meta.lines,
-            ids: outlier_meta.ids.as_deref(),
-        },
-        robot,
-        cfg.solver,
-        &cfg.robust,
-        &meta.source,
-        &mut warnings,
-    );
+    let ending = Ending {
+        stop: sol.stop,
+        norms_start: &result.norms_start,
+        norms: &result.norms,
+        robust_fit: result.robust,
+        rms: (rms(sp0), rms(sp1)),
+        start: &start_chain,
+        chain: &result.chain,
+        elements: &geometric.elements(),
+        names: &geometric.names(),
+        joints: &joints,
+        outliers: &renumbered,
+        lines: &outlier_meta.lines,
+        ids: outlier_meta.ids.as_deref(),
+    };
+    // Pushed after the judgement's warnings.
+    let mut late_warnings = Vec::new();
     if let Some(s) = result.search.as_ref().filter(|s| !s.on_bound.is_empty()) {
-        warnings.push(format!(
+        late_warnings.push(format!(
             "the search ended on the edge of its box for {}: the true values may lie outside; widen --bounds (now +-{} {}, +-{} {})",
             s.on_bound.join(", "),
             s.bounds[0],
@@ -848,46 +904,11 @@ pub fn identify(
         _ => None,
     };
     if result.model.is_none() && robot.model.as_ref().is_some_and(|m| m.ranges.is_some()) {
-        warnings.push(format!(
+        late_warnings.push(format!(
             "{} carries fitted non-geometric terms; this geometric fit did not use them and the calibrated file leaves them out (give --model to refit them)",
             robot.path
         ));
     }
-    let report = Report {
-        robot: robot.name.clone(),
-        units: u,
-        measure: train.kind(),
-        solver: cfg.solver,
-        converged: sol.converged(),
-        iterations: sol.iterations,
-        parameters,
-        unidentifiable: result.unidentifiable.clone(),
-        fit: Fit {
-            count: m,
-            rms_before: u.len_out(rms(sp0)),
-            rms_after: u.len_out(rms(sp1)),
-            condition_number: cond,
-            rms_rotation_before: is_pose.then(|| u.ang_out(rms(sr0))),
-            rms_rotation_after: is_pose.then(|| u.ang_out(rms(sr1))),
-            equations: rows,
-            unknowns: k,
-        },
-        test: test_fit,
-        base: cfg.base,
-        orientation_weight: is_pose.then(|| u.len_out(weight)),
-        convergence: result.convergence.clone(),
-        observability: obs,
-        correlated,
-        comparison,
-        warnings,
-        planes: None,
-        search: result.search.clone(),
-        status,
-        outliers,
-        cv,
-        campaigns: None,
-        ladder: ladder.map(|l| l.0),
-    };
     let mut calibrated = calib_robot_vals;
     match &result.model {
         Some(fitted) => calibrated.model = Some(crate::model::record::record_of(robot, fitted)),
@@ -904,12 +925,39 @@ pub fn identify(
             }
         }
     }
-    let outcome = Identified {
+    let fitted = Fitted {
+        measure: train.kind(),
+        solver: cfg.solver,
+        frame: FrameStrategy::Base(cfg.base),
+        ending,
+        iterations: sol.iterations,
+        parameters,
+        unidentifiable: result.unidentifiable.clone(),
+        fit: Fit {
+            count: m,
+            rms_before: u.len_out(rms(sp0)),
+            rms_after: u.len_out(rms(sp1)),
+            condition_number: cond,
+            rms_rotation_before: is_pose.then(|| u.ang_out(rms(sr0))),
+            rms_rotation_after: is_pose.then(|| u.ang_out(rms(sr1))),
+            equations: rows,
+            unknowns: k,
+        },
+        test: test_fit,
+        orientation_weight: is_pose.then(|| u.len_out(weight)),
+        convergence: result.convergence.clone(),
+        observability: obs,
+        correlated,
+        warnings,
+        late_warnings,
+        comparison,
+        planes: None,
+        search: result.search.clone(),
+        cv,
+        ladder: ladder.map(|l| l.0),
         calibrated,
-        model: result.model,
-        chain: result.chain,
-        report,
-        summary: String::new(),
+        chain: result.chain.clone(),
+        model: result.model.clone(),
     };
     let rows = Provenance {
         source: &meta.source,
@@ -923,11 +971,11 @@ pub fn identify(
         train: &train_idx,
         test: &test_idx,
     };
-    conclude(
+    finish(
         robot,
-        outcome,
+        fitted,
+        &cfg.robust,
         &rows,
-        cfg.robust.drop_outliers,
         &result.outliers,
         |keep, sets| {
             let mut meta2 = meta.subset(keep);
@@ -979,7 +1027,7 @@ pub(crate) struct Ending<'a> {
 /// converge, the status (converged, worse than the start model by the objective the fit
 /// minimised, implausible by [`crate::measure::plausibility::implausible_result`]) and the
 /// outlier report, their warnings pushed in that order.
-pub(crate) fn judge(
+fn judge(
     e: &Ending,
     robot: &Robot,
     solver: SolverKind,
@@ -1028,6 +1076,135 @@ pub(crate) fn judge(
         warnings.push(w);
     }
     (status, outliers)
+}
+
+/// How a measurement kind places the measurement frame, the flow's frame-strategy step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameStrategy {
+    /// A tool-frame log (points, poses): the base registered and identified, registered and
+    /// held, or the robot file's ([`BaseMode`]; [`place_base`]).
+    Base(BaseMode),
+    /// Probe touches: the plane unknowns of [`crate::measure::planes::problem::PlaneModel`] and
+    /// the gauges of [`crate::measure::planes::observe`]; the robot's base is the file's.
+    Planes,
+}
+
+impl FrameStrategy {
+    /// The report's `base`: how the robot's base frame was handled (touches keep the file's).
+    pub fn base(self) -> BaseMode {
+        match self {
+            FrameStrategy::Base(b) => b,
+            FrameStrategy::Planes => BaseMode::Fixed,
+        }
+    }
+}
+
+/// What every measurement kind's front half hands the one back half ([`finish`]): the fit, its
+/// statistics, and the parts of the report only some kinds have (`None` for the others).
+pub(crate) struct Fitted<'a> {
+    /// The measurement kind.
+    pub(crate) measure: MeasureKind,
+    /// The solver.
+    pub(crate) solver: SolverKind,
+    /// How the measurement frame was placed.
+    pub(crate) frame: FrameStrategy,
+    /// What [`judge`] reads.
+    pub(crate) ending: Ending<'a>,
+    /// Solver iterations.
+    pub(crate) iterations: usize,
+    /// The estimates.
+    pub(crate) parameters: Vec<ParameterEstimate>,
+    /// The parameters held.
+    pub(crate) unidentifiable: Vec<Unidentifiable>,
+    /// The training fit.
+    pub(crate) fit: Fit,
+    /// The held-out fit.
+    pub(crate) test: Option<TestFit>,
+    /// Pose logs: the orientation weight (file length unit per rad).
+    pub(crate) orientation_weight: Option<f64>,
+    /// The solver's convergence.
+    pub(crate) convergence: Convergence,
+    /// O1-O4 at the answer.
+    pub(crate) observability: Observability,
+    /// Strongly correlated pairs.
+    pub(crate) correlated: Vec<Correlation>,
+    /// Warnings so far, before the judgement's.
+    pub(crate) warnings: Vec<String>,
+    /// Warnings after the judgement's.
+    pub(crate) late_warnings: Vec<String>,
+    /// Tool logs: the comparison with a fuller set.
+    pub(crate) comparison: Option<Comparison>,
+    /// Touches: each plane.
+    pub(crate) planes: Option<Vec<super::touches::PlaneReport>>,
+    /// A derivative-free search's record.
+    pub(crate) search: Option<crate::solve::metaheuristic::SearchRecord>,
+    /// Cross-validation.
+    pub(crate) cv: Option<super::cv::CvReport>,
+    /// The model ladder.
+    pub(crate) ladder: Option<super::ladder::LadderReport>,
+    /// The calibrated robot (without its `[calibration]` record).
+    pub(crate) calibrated: Robot,
+    /// The calibrated chain.
+    pub(crate) chain: Chain,
+    /// The fitted terms.
+    pub(crate) model: Option<ErrorModel>,
+}
+
+/// The back half of every run, whatever it measured: [`judge`] the fit, build the one
+/// [`Report`], and [`conclude`] (summary, `[calibration]` record, the refit without outliers
+/// through `refit`; `outliers` are block indices into the training rows).
+pub(crate) fn finish(
+    robot: &Robot,
+    f: Fitted,
+    robust: &RobustOptions,
+    from: &Provenance,
+    outliers: &[robust::Outlier],
+    refit: impl FnOnce(&[usize], Vec<Split>) -> Result<Identified>,
+) -> Result<Identified> {
+    let mut warnings = f.warnings;
+    let (status, outlier_report) = judge(
+        &f.ending,
+        robot,
+        f.solver,
+        robust,
+        from.source,
+        &mut warnings,
+    );
+    warnings.extend(f.late_warnings);
+    let report = Report {
+        robot: robot.name.clone(),
+        units: robot.units,
+        measure: f.measure,
+        solver: f.solver,
+        converged: f.ending.stop.converged(),
+        iterations: f.iterations,
+        parameters: f.parameters,
+        unidentifiable: f.unidentifiable,
+        fit: f.fit,
+        test: f.test,
+        base: f.frame.base(),
+        orientation_weight: f.orientation_weight,
+        convergence: f.convergence,
+        observability: f.observability,
+        correlated: f.correlated,
+        comparison: f.comparison,
+        warnings,
+        planes: f.planes,
+        search: f.search,
+        status,
+        outliers: outlier_report,
+        cv: f.cv,
+        campaigns: None,
+        ladder: f.ladder,
+    };
+    let outcome = Identified {
+        calibrated: f.calibrated,
+        model: f.model,
+        chain: f.chain,
+        report,
+        summary: String::new(),
+    };
+    conclude(robot, outcome, from, robust.drop_outliers, outliers, refit)
 }
 
 /// Where a run's rows came from: the `[calibration]` record's log, plane file and split, and the

@@ -14,7 +14,7 @@
 //!    touches) and after (the calibrated robot against the identified planes), on the training
 //!    and the held-out touches.
 
-use super::pipeline::{self, BaseMode, Identified};
+use super::pipeline::{self, FrameStrategy, Identified};
 use super::report::{Correlation, Fit, ParameterEstimate, Report, SplitRecord, TestFit};
 use crate::error::{Error, Location, Result};
 use crate::kinematics::Chain;
@@ -381,28 +381,22 @@ pub fn identify_planes(
             lm::solve(p, x0, &cfg.lm)
         })?;
     let joints: Vec<&[f64]> = (0..train.len()).map(|i| train.joints(i)).collect();
-    let (status, outliers) = pipeline::judge(
-        &pipeline::Ending {
-            stop,
-            norms_start: &norms_start,
-            norms: &norms,
-            robust_fit,
-            rms: (rms(&all_before), rms(&all_after)),
-            start: &chain0,
-            chain: &chain,
-            elements: &elements,
-            names: &free.names(),
-            joints: &joints,
-            outliers: &outlier_list,
-            lines: &train.meta.lines,
-            ids: train.meta.ids.as_deref(),
-        },
-        robot,
-        cfg.solver,
-        &cfg.robust,
-        &meta.source,
-        &mut warnings,
-    );
+    let names = free.names();
+    let ending = pipeline::Ending {
+        stop,
+        norms_start: &norms_start,
+        norms: &norms,
+        robust_fit,
+        rms: (rms(&all_before), rms(&all_after)),
+        start: &chain0,
+        chain: &chain,
+        elements: &elements,
+        names: &names,
+        joints: &joints,
+        outliers: &outlier_list,
+        lines: &train.meta.lines,
+        ids: train.meta.ids.as_deref(),
+    };
     let (cond, observability) = pipeline::diagnostics(&normal, m);
     // Held-out touches.
     let test_dev = test.as_ref().map(|t| {
@@ -434,12 +428,11 @@ pub fn identify_planes(
             }
         })
         .collect();
-    let report = Report {
-        robot: robot.name.clone(),
-        units: u,
+    let fitted = pipeline::Fitted {
         measure: MeasureKind::Planes,
         solver: cfg.solver,
-        converged: stop.converged(),
+        frame: FrameStrategy::Planes,
+        ending,
         iterations,
         parameters,
         unidentifiable: obs.unidentifiable.clone(),
@@ -460,27 +453,20 @@ pub fn identify_planes(
             rms_rotation_before: None,
             rms_rotation_after: None,
         }),
-        base: BaseMode::Fixed,
         orientation_weight: None,
         convergence,
         observability,
         correlated,
-        comparison: None,
         warnings,
+        late_warnings: Vec::new(),
+        comparison: None,
         planes: Some(plane_reports),
         search: None,
-        status,
-        outliers,
         cv: None,
-        campaigns: None,
         ladder: None,
-    };
-    let outcome = Identified {
         calibrated: calibrated_vals,
-        chain,
+        chain: chain.clone(),
         model: None,
-        report,
-        summary: String::new(),
     };
     let rows = pipeline::Provenance {
         source: &meta.source,
@@ -494,11 +480,11 @@ pub fn identify_planes(
         train: &train_idx,
         test: &test_idx,
     };
-    pipeline::conclude(
+    pipeline::finish(
         robot,
-        outcome,
+        fitted,
+        &cfg.robust,
         &rows,
-        cfg.robust.drop_outliers,
         &outlier_list,
         |keep, sets| {
             let mut fewer = touches.subset(keep);

@@ -28,7 +28,7 @@ use crate::identify::pipeline::BaseMode;
 use crate::measure::{MeasureKind, Measurements};
 use crate::measure::{Points, Poses};
 use crate::params::ParamSet;
-use crate::robot::{ParamGroup, Robot};
+use crate::robot::Robot;
 use crate::solve::identifiability::{self, Observability, Unidentifiable};
 use admissible::Constraints;
 use design::{Blocks, SearchOptions};
@@ -147,20 +147,9 @@ pub struct Setup {
 }
 
 /// The parameters identify frees for `mode`: `Identify` adds every base parameter,
-/// `Register` and `Fixed` remove them (the rule of [`crate::identify::pipeline::identify`]).
+/// `Register` and `Fixed` remove them ([`BaseMode::free_parameters`], the rule identify uses).
 pub fn effective_params(robot: &Robot, params: &ParamSet, mode: BaseMode) -> ParamSet {
-    let (_, all) = robot.compile();
-    let names = params.names();
-    ParamSet {
-        params: all
-            .into_iter()
-            .filter(|p| match (mode, p.group) {
-                (BaseMode::Identify, ParamGroup::Base) => true,
-                (_, ParamGroup::Base) => false,
-                _ => names.contains(&p.name),
-            })
-            .collect(),
-    }
+    mode.free_parameters(robot, params).0
 }
 
 /// Measurements at `configs` with placeholder readings (the Jacobian does not depend on them).
