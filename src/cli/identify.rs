@@ -6,7 +6,7 @@ use crate::error::{Error, Result};
 use crate::identify::pipeline::{self, BaseMode, Config};
 use crate::identify::report::Status;
 use crate::io::{Input, Output, OutputTarget};
-use crate::measure::logs::{points_taking_text, poses_taking_text, read_log_table_with, LogMeta};
+use crate::measure::logs::{measurements_taking_text, read_log_table_with, LogMeta};
 use crate::measure::planes::{read_touches_with, Planes};
 use crate::measure::plausibility;
 use crate::measure::{MeasureKind, Measurements};
@@ -694,8 +694,8 @@ fn read_measurements(
     fixed_base: bool,
 ) -> Result<(Measurements, LogMeta)> {
     let (mut table, kind) = read_log_table_with(input, robot, format)?;
-    let as_poses = match a.measure {
-        Some(MeasureArg::Points) => false,
+    let read_as = match a.measure {
+        Some(MeasureArg::Points) => MeasureKind::Points,
         Some(MeasureArg::Poses) => {
             if kind != MeasureKind::Poses {
                 return Err(Error::input(
@@ -703,18 +703,12 @@ fn read_measurements(
                     "--measure poses needs columns rx, ry, rz besides x, y, z",
                 ));
             }
-            true
+            MeasureKind::Poses
         }
-        None => kind == MeasureKind::Poses,
+        None => kind,
     };
     // The text columns move into the metadata (only numbers and lines are read below).
-    let (data, meta) = if as_poses {
-        let (p, m) = poses_taking_text(&mut table, robot)?;
-        (Measurements::Poses(p), m)
-    } else {
-        let (p, m) = points_taking_text(&mut table, robot)?;
-        (Measurements::Points(p), m)
-    };
+    let (data, meta) = measurements_taking_text(&mut table, robot, read_as)?;
     let reach = robot.reach();
     plausibility::check_range(&table, robot, reach)?;
     // check_units reads the evenly spaced sample_blocks(n, SAMPLE_ROWS) rows only: hand it
@@ -727,7 +721,7 @@ fn read_measurements(
     let sample = plausibility::Sample {
         joints: idx.iter().map(|&i| data.joints(i)).collect(),
         points: idx.iter().map(|&i| data.position(i)).collect(),
-        rot: match (&rot, as_poses) {
+        rot: match (&rot, data.has_orientation()) {
             (Some(r), true) => Some([&r[0][..], &r[1][..], &r[2][..]]),
             _ => None,
         },

@@ -21,7 +21,7 @@ use super::report::{
     SplitRecord, Status, TestFit,
 };
 use crate::error::{Error, Location, Result};
-use crate::kinematics::{register, rotation_vector, Chain, Compiled, Frame};
+use crate::kinematics::{register, Chain, Compiled, Frame};
 use crate::measure::logs::{LogMeta, Split};
 use crate::measure::{MeasureKind, Measurements};
 use crate::model::{ErrorModel, Kinematics, ModelProblem};
@@ -221,10 +221,9 @@ fn error_sums_of(kin: &Kinematics, data: &Measurements) -> (f64, f64) {
                 Some(c) => c.fk(data.joints(i)),
                 None => kin.fk_with(data.joints(i), data.payload(i)),
             };
-            sp += (f.p - data.position(i)).norm_squared();
-            if let Measurements::Poses(p) = data {
-                sr += rotation_vector(&(f.r * p.r[i].transpose())).norm_squared();
-            }
+            let (p, r) = data.squared_errors(i, &f);
+            sp += p;
+            sr += r;
         }
         (sp, sr)
     })
@@ -244,7 +243,7 @@ pub fn rms_errors_of(kin: &Kinematics, data: &Measurements) -> (f64, Option<f64>
     let n = data.len().max(1) as f64;
     (
         (sp / n).sqrt(),
-        matches!(data, Measurements::Poses(_)).then(|| (sr / n).sqrt()),
+        data.has_orientation().then(|| (sr / n).sqrt()),
     )
 }
 
@@ -697,27 +696,28 @@ pub fn identify(
     let sol = &result.solution;
     // Errors before and after.
     let m = train.len();
-    let (sp0, sr0, sp1, sr1) = match train {
-        Measurements::Points(_) if result.model.is_some() => {
-            let (sp1, _) = error_sums_of(&result.kinematics(), train);
-            (sp_start, 0.0, sp1, 0.0)
-        }
-        // A robust fit's normal equations hold the weighted sum of squares.
-        Measurements::Points(_) if result.robust.is_none() => (sp_start, 0.0, sol.normal.ssr, 0.0),
-        Measurements::Points(_) => (sp_start, 0.0, error_sums(&result.chain, train).0, 0.0),
-        Measurements::Poses(_) if result.model.is_some() => {
-            let (sp0, sr0) = error_sums(&start.chain(), train);
-            let (sp1, sr1) = error_sums_of(&result.kinematics(), train);
-            (sp0, sr0, sp1, sr1)
-        }
-        Measurements::Poses(_) => {
-            let (sp0, sr0) = error_sums(&start.chain(), train);
-            let (sp1, sr1) = error_sums(&result.chain, train);
-            (sp0, sr0, sp1, sr1)
-        }
+    let (sp0, sr0, sp1, sr1) = if train.has_orientation() {
+        let (sp0, sr0) = error_sums(&start.chain(), train);
+        let (sp1, sr1) = match result.model {
+            Some(_) => error_sums_of(&result.kinematics(), train),
+            None => error_sums(&result.chain, train),
+        };
+        (sp0, sr0, sp1, sr1)
+    } else {
+        // Without orientation rows the residuals are the position errors: the start's sum is the
+        // registration's, and a plain fit's normal equations hold the answer's (a robust fit's
+        // hold the weighted sum of squares).
+        let sp1 = if result.model.is_some() {
+            error_sums_of(&result.kinematics(), train).0
+        } else if result.robust.is_none() {
+            sol.normal.ssr
+        } else {
+            error_sums(&result.chain, train).0
+        };
+        (sp_start, 0.0, sp1, 0.0)
     };
     let rms = |s: f64| (s / m as f64).sqrt();
-    let is_pose = train.kind() == MeasureKind::Poses;
+    let is_pose = train.has_orientation();
     let (cond, obs) = diagnostics(&sol.normal, m);
     // Standard deviations.
     let k = result.identified.len();

@@ -130,10 +130,7 @@ pub fn identify_search(
     let base_pos: Vec<usize> = (0..set.len())
         .filter(|&i| set.params[i].group == ParamGroup::Base)
         .collect();
-    let points = match train {
-        Measurements::Points(p) if base_pos.len() == 6 => Some(p),
-        _ => None,
-    };
+    let points = train.registrable_points().filter(|_| base_pos.len() == 6);
     let searched: Vec<usize> = match points {
         Some(_) => (0..set.len()).filter(|i| !base_pos.contains(i)).collect(),
         None => (0..set.len()).collect(),

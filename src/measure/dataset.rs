@@ -3,10 +3,11 @@
 //! identify, evaluate and plan runs, the error-model problem and the log readers all take the
 //! kind from here.
 
+use super::tool::ToolMeasurements;
 use super::{PointProblem, Points, PoseProblem, Poses};
-use crate::kinematics::{Chain, Frame};
+use crate::kinematics::{rotation_vector, Chain, Frame, Twist};
 use crate::solve::Problem;
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
 
 /// What a log measures.
@@ -162,6 +163,79 @@ impl Measurements {
         match self {
             Measurements::Points(p) => Measurements::Points(p.subset(idx)),
             Measurements::Poses(p) => Measurements::Poses(p.subset(idx)),
+        }
+    }
+    /// Measurements at the joint values `configs` of a robot with `dof` joints, with placeholder
+    /// readings (a Jacobian does not depend on them; `kincal plan`): tool points for a kind that
+    /// is not a tool-frame log.
+    pub fn placeholder(kind: MeasureKind, dof: usize, configs: &[Vec<f64>]) -> Measurements {
+        match kind {
+            MeasureKind::Poses => {
+                let mut p = Poses::new(dof);
+                for q in configs {
+                    p.push(q, Vector3::zeros(), Matrix3::identity());
+                }
+                Measurements::Poses(p)
+            }
+            _ => {
+                let mut p = Points::new(dof);
+                for q in configs {
+                    p.push(q, Vector3::zeros());
+                }
+                Measurements::Points(p)
+            }
+        }
+    }
+    /// Whether the measurements have orientation (the report's orientation errors and weight).
+    pub fn has_orientation(&self) -> bool {
+        match self {
+            Measurements::Points(_) => false,
+            Measurements::Poses(_) => true,
+        }
+    }
+    /// The squared position error (mm^2) and orientation error (rad^2; 0 without orientation) of
+    /// measurement `i` against the modelled tool frame `f`.
+    pub fn squared_errors(&self, i: usize, f: &Frame) -> (f64, f64) {
+        let sp = (f.p - self.position(i)).norm_squared();
+        match self {
+            Measurements::Points(_) => (sp, 0.0),
+            Measurements::Poses(p) => (
+                sp,
+                rotation_vector(&(f.r * p.r[i].transpose())).norm_squared(),
+            ),
+        }
+    }
+    /// The residual rows of measurement `i` whose modelled tool frame is `f`
+    /// ([`ToolMeasurements::residual`]; `weight` in mm per rad), into `out`
+    /// ([`Self::rows_per_measurement`] values).
+    pub fn residual(&self, i: usize, f: &Frame, weight: f64, out: &mut [f64]) {
+        match self {
+            Measurements::Points(p) => p.residual(i, f, weight, out),
+            Measurements::Poses(p) => p.residual(i, f, weight, out),
+        }
+    }
+    /// Their Jacobian rows from the tool twist of every free parameter
+    /// ([`ToolMeasurements::jacobian`]), row-major.
+    pub fn jacobian(&self, tw: &[Twist], weight: f64, jac: &mut [f64]) {
+        match self {
+            Measurements::Points(_) => Points::jacobian(tw, weight, jac),
+            Measurements::Poses(_) => Poses::jacobian(tw, weight, jac),
+        }
+    }
+    /// The largest residual coordinate to expect ([`ToolMeasurements::magnitude`]).
+    pub fn magnitude(&self, weight: f64) -> f64 {
+        match self {
+            Measurements::Points(p) => p.magnitude(weight),
+            Measurements::Poses(p) => p.magnitude(weight),
+        }
+    }
+    /// The tool points of a point log, which a derivative-free search registers onto the model at
+    /// every evaluation (Khanesar et al. eq. 8, [`super::RegisteredPoints`]); `None` for other
+    /// kinds.
+    pub fn registrable_points(&self) -> Option<&Points> {
+        match self {
+            Measurements::Points(p) => Some(p),
+            Measurements::Poses(_) => None,
         }
     }
     /// The least-squares problem of these measurements for the free chain elements `params`;

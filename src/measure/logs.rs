@@ -275,6 +275,26 @@ pub fn points_taking_text(table: &mut Table, robot: &Robot) -> Result<(Points, L
     Ok((pts, meta))
 }
 
+/// The measurements of a table read as `kind` ([`points_taking_text`] or
+/// [`poses_taking_text`]; touches are read by [`super::planes::read_touches_with`], so any other
+/// kind reads points), the text columns moved into the [`LogMeta`].
+pub fn measurements_taking_text(
+    table: &mut Table,
+    robot: &Robot,
+    kind: MeasureKind,
+) -> Result<(super::Measurements, LogMeta)> {
+    Ok(match kind {
+        MeasureKind::Poses => {
+            let (p, m) = poses_taking_text(table, robot)?;
+            (super::Measurements::Poses(p), m)
+        }
+        _ => {
+            let (p, m) = points_taking_text(table, robot)?;
+            (super::Measurements::Points(p), m)
+        }
+    })
+}
+
 /// [`poses_from_table`], moving the text columns as [`points_taking_text`] does.
 pub fn poses_taking_text(table: &mut Table, robot: &Robot) -> Result<(Poses, LogMeta)> {
     let moved = take_plain_text(table);

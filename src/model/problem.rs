@@ -4,7 +4,7 @@
 //! `min |r|^2 + sum_k (w c_k)^2`).
 
 use super::{apply, ErrorModel};
-use crate::kinematics::{rotation_vector, Chain, Twist};
+use crate::kinematics::{Chain, Twist};
 use crate::measure::Measurements;
 use crate::params::ParamSet;
 use crate::robot::ParamGroup;
@@ -151,16 +151,7 @@ impl Problem for ModelProblem<'_> {
         self.eval_blocks(x, blocks.iter().copied().enumerate(), want_jac, sink);
     }
     fn magnitude(&self) -> f64 {
-        let points = (0..self.data.len())
-            .map(|i| {
-                let p = self.data.position(i);
-                p.x.abs().max(p.y.abs()).max(p.z.abs())
-            })
-            .fold(0.0, f64::max);
-        match self.data {
-            Measurements::Points(_) => points,
-            Measurements::Poses(_) => points.max(std::f64::consts::PI * self.weight),
-        }
+        self.data.magnitude(self.weight)
     }
 }
 
@@ -182,6 +173,7 @@ impl ModelProblem<'_> {
         let rows = self.data.rows_per_measurement();
         let mut out = vec![Twist::default(); if want_jac { n } else { 0 }];
         let mut jac = vec![0.0; if want_jac { rows * n } else { 0 }];
+        let mut res = vec![0.0; rows];
         let (mut which, mut basis, mut tw) = (Vec::new(), Vec::new(), Vec::new());
         let m = self.data.len();
         let w = self.weight;
@@ -210,31 +202,11 @@ impl ModelProblem<'_> {
                 &mut tw,
                 &mut out,
             );
-            let dp = f.p - self.data.position(i);
-            match self.data {
-                Measurements::Points(_) => {
-                    if want_jac {
-                        for (k, t) in out.iter().enumerate() {
-                            jac[k] = t.lin.x;
-                            jac[n + k] = t.lin.y;
-                            jac[2 * n + k] = t.lin.z;
-                        }
-                    }
-                    sink(s, &[dp.x, dp.y, dp.z], &jac);
-                }
-                Measurements::Poses(p) => {
-                    if want_jac {
-                        for (k, t) in out.iter().enumerate() {
-                            for a in 0..3 {
-                                jac[a * n + k] = t.lin[a];
-                                jac[(3 + a) * n + k] = t.ang[a] * w;
-                            }
-                        }
-                    }
-                    let dr = rotation_vector(&(f.r * p.r[i].transpose())) * w;
-                    sink(s, &[dp.x, dp.y, dp.z, dr.x, dr.y, dr.z], &jac);
-                }
+            self.data.residual(i, &f, w, &mut res);
+            if want_jac {
+                self.data.jacobian(&out, w, &mut jac);
             }
+            sink(s, &res, &jac);
         }
     }
 }

@@ -26,13 +26,12 @@ pub use file::{csv, read_configurations, Configurations};
 use crate::error::{Error, Result};
 use crate::identify::pipeline::BaseMode;
 use crate::measure::{MeasureKind, Measurements};
-use crate::measure::{Points, Poses};
 use crate::params::ParamSet;
 use crate::robot::Robot;
 use crate::solve::identifiability::{self, Observability, Unidentifiable};
 use admissible::Constraints;
 use design::{Blocks, SearchOptions};
-use nalgebra::{DMatrix, Matrix3, Vector3};
+use nalgebra::DMatrix;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -152,26 +151,6 @@ pub fn effective_params(robot: &Robot, params: &ParamSet, mode: BaseMode) -> Par
     mode.free_parameters(robot, params).0
 }
 
-/// Measurements at `configs` with placeholder readings (the Jacobian does not depend on them).
-fn placeholder(kind: MeasureKind, dof: usize, configs: &[Vec<f64>]) -> Measurements {
-    match kind {
-        MeasureKind::Poses => {
-            let mut p = Poses::new(dof);
-            for q in configs {
-                p.push(q, Vector3::zeros(), Matrix3::identity());
-            }
-            Measurements::Poses(p)
-        }
-        _ => {
-            let mut p = Points::new(dof);
-            for q in configs {
-                p.push(q, Vector3::zeros());
-            }
-            Measurements::Points(p)
-        }
-    }
-}
-
 /// The Jacobian blocks of `configs` for the chain elements `elements`, divided by `scales`
 /// (none: unscaled), from the measurement problem's own derivatives.
 fn jacobian_blocks(
@@ -183,7 +162,7 @@ fn jacobian_blocks(
     scales: Option<&[f64]>,
 ) -> Blocks {
     let chain = robot.chain();
-    let data = placeholder(kind, robot.dof(), configs);
+    let data = Measurements::placeholder(kind, robot.dof(), configs);
     let problem = data.problem(&chain, elements.to_vec(), weight);
     let p = problem.dim();
     let rows = problem.max_rows();
@@ -211,7 +190,7 @@ pub fn setup(robot: &Robot, cfg: &Config, pool: &[Vec<f64>]) -> Result<Setup> {
     }
     let weight = cfg.orientation_weight.unwrap_or_else(|| robot.reach());
     let chain = robot.chain();
-    let data = placeholder(cfg.measure, robot.dof(), pool);
+    let data = Measurements::placeholder(cfg.measure, robot.dof(), pool);
     let problem = data.problem(&chain, set.elements(), weight);
     let zero = vec![0.0; set.len()];
     let analysis = identifiability::analyse_problem(
