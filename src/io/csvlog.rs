@@ -143,8 +143,133 @@ pub fn joint_names(n: usize) -> Vec<String> {
 /// log's own columns, and numbers come back in the robot file's units.
 pub fn read_table(input: &Input, spec: &TableSpec) -> Result<Table> {
     let name = input.name();
+    if let Input::Path(path) = input {
+        if let Some(table) = read_file_in_chunks(path, &name, spec, CHUNK_BYTES)? {
+            return Ok(table);
+        }
+    }
     let text = decode_text(read_bytes(input)?, &name, Decoding::Lenient)?;
     parse_table(&text, &name, spec)
+}
+
+/// Bytes of a large log read (and parsed) at a time by [`read_file_in_chunks`].
+const CHUNK_BYTES: usize = 8 << 20;
+
+/// Read a large log file (at least [`PARALLEL_BYTES`]) `chunk` bytes at a time, each chunk cut
+/// after its last line end and parsed (on all cores) into the columns before the next is read,
+/// so that the file's bytes are never whole in memory beside the columns. The table, and the
+/// first error in file order with its line, are those of [`parse_table`] on the whole text.
+/// `None` when the file is small or not plain enough to be read this way (a byte-order mark,
+/// NUL bytes, bytes that are not UTF-8, a CR, a quote, a `--decimal auto` log with a `;` or tab
+/// separator, or no header in the first chunk): the caller reads it whole.
+fn read_file_in_chunks(
+    path: &Path,
+    name: &str,
+    spec: &TableSpec,
+    chunk: usize,
+) -> Result<Option<Table>> {
+    let io_err = |e: std::io::Error| Error::Io {
+        path: name.to_string(),
+        source: e,
+    };
+    let mut file = open_file(path)?;
+    let len = match file.metadata() {
+        Ok(m) if m.is_file() => m.len() as usize,
+        _ => return Ok(None),
+    };
+    if len < PARALLEL_BYTES {
+        return Ok(None);
+    }
+    let mut buf: Vec<u8> = Vec::with_capacity(chunk + chunk / 8);
+    let mut more = fill(&mut file, &mut buf, chunk).map_err(io_err)?;
+    if buf.starts_with(b"\xEF\xBB\xBF")
+        || buf.starts_with(b"\xFF\xFE")
+        || buf.starts_with(b"\xFE\xFF")
+        || buf.iter().take(4096).any(|b| *b == 0)
+    {
+        return Ok(None);
+    }
+    let Some(mut end) = cut_after_line(&buf, more) else {
+        return Ok(None);
+    };
+    let Some(text) = plain_text(&buf[..end]) else {
+        return Ok(None);
+    };
+    if !text
+        .lines()
+        .any(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'))
+    {
+        return Ok(None);
+    }
+    let (prep, rdr) = prepare(text, name, spec)?;
+    let ctx = prep.context(name, spec);
+    if ctx.decimal == crate::io::logformat::Decimal::Auto && ctx.delimiter != b',' {
+        return Ok(None);
+    }
+    let Some(start) = body_start(text.as_bytes(), &rdr) else {
+        return Ok(None);
+    };
+    let parts = crate::parallel::threads();
+    let mut base = text[..start].bytes().filter(|b| *b == b'\n').count() as u64;
+    let mut rows = read_pieces(&text[start..], base, parts, &ctx)?;
+    base += text[start..].bytes().filter(|b| *b == b'\n').count() as u64;
+    // Room for the rows still to come, estimated from the first chunk's (with a margin: pages
+    // reserved and never written cost no memory).
+    let per_row = (end - start) / rows.lines.len().max(1);
+    rows.reserve((len - end) / per_row.max(1) * 5 / 4 + 1024);
+    while more {
+        buf.drain(..end);
+        more = fill(&mut file, &mut buf, chunk).map_err(io_err)?;
+        end = match cut_after_line(&buf, more) {
+            Some(e) => e,
+            None => return Ok(None),
+        };
+        let Some(text) = plain_text(&buf[..end]) else {
+            return Ok(None);
+        };
+        rows.append(read_pieces(text, base, parts, &ctx)?);
+        base += text.bytes().filter(|b| *b == b'\n').count() as u64;
+    }
+    drop(buf);
+    finish(rows, prep, name, spec).map(Some)
+}
+
+/// Append up to `want` bytes of `file` to `buf`; false when the file ended.
+fn fill(file: &mut std::fs::File, buf: &mut Vec<u8>, want: usize) -> std::io::Result<bool> {
+    let from = buf.len();
+    buf.resize(from + want, 0);
+    let mut n = from;
+    while n < buf.len() {
+        match file.read(&mut buf[n..]) {
+            Ok(0) => {
+                buf.truncate(n);
+                return Ok(false);
+            }
+            Ok(k) => n += k,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(true)
+}
+
+/// Where a chunk of a log ends: after its last line end, or at its end when the file ended;
+/// `None` when a line is longer than the chunk.
+fn cut_after_line(buf: &[u8], more: bool) -> Option<usize> {
+    if more {
+        buf.iter().rposition(|b| *b == b'\n').map(|i| i + 1)
+    } else {
+        Some(buf.len())
+    }
+}
+
+/// A chunk as text when a reader of the whole log would read it as it is: UTF-8, no CR (the
+/// whole-text path rewrites CRLF) and no quote (a quoted field may hold a line end).
+fn plain_text(bytes: &[u8]) -> Option<&str> {
+    if bytes.iter().any(|b| *b == b'\r' || *b == b'"') {
+        return None;
+    }
+    std::str::from_utf8(bytes).ok()
 }
 
 /// Open an input file for reading; a directory is refused (exit status 2) instead of failing
@@ -334,6 +459,60 @@ pub(crate) fn check_unique_headers(
 
 /// Parse CSV text (see [`read_table`]); `name` names it in messages.
 pub fn parse_table(text: &str, name: &str, spec: &TableSpec) -> Result<Table> {
+    // The csv reader counts a CRLF file's lines one short: read it with LF line ends.
+    let unix;
+    let text = if text.contains('\r') {
+        unix = text.replace("\r\n", "\n");
+        unix.as_str()
+    } else {
+        text
+    };
+    let (prep, rdr) = prepare(text, name, spec)?;
+    let ctx = prep.context(name, spec);
+    let rows = match parallel_body(text, &rdr, &ctx) {
+        Some((start, parts)) => {
+            let base = text[..start].bytes().filter(|b| *b == b'\n').count() as u64;
+            read_pieces(&text[start..], base, parts, &ctx)?
+        }
+        None => read_rows(rdr, text.as_bytes(), 0, &ctx)?,
+    };
+    finish(rows, prep, name, spec)
+}
+
+/// What [`parse_table`] learns from a log's header: the columns and how each wanted one is
+/// computed.
+struct Prepared {
+    headers: Vec<String>,
+    numeric_idx: Vec<(String, Terms)>,
+    text_idx: Vec<(String, usize)>,
+    scales: Vec<f64>,
+    delimiter: u8,
+}
+
+impl Prepared {
+    /// What reading the rows needs.
+    fn context<'a>(&'a self, name: &'a str, spec: &TableSpec) -> RowContext<'a> {
+        RowContext {
+            name,
+            headers: &self.headers,
+            numeric: &self.numeric_idx,
+            scales: &self.scales,
+            text: &self.text_idx,
+            keep_raw: spec.keep_raw,
+            decimal: spec.format.decimal,
+            delimiter: self.delimiter,
+        }
+    }
+}
+
+/// Read and check the header of `text` (LF line ends; it need only hold the log's first lines
+/// up to the header's line end), resolving the spec's columns: the checks [`parse_table`]
+/// documents, and a reader of `text` positioned after the header.
+fn prepare<'t>(
+    text: &'t str,
+    name: &str,
+    spec: &TableSpec,
+) -> Result<(Prepared, csv::Reader<&'t [u8]>)> {
     let format = &spec.format;
     let scale = match (&spec.scale, format.has_units()) {
         (Some(s), _) => s.clone(),
@@ -343,14 +522,6 @@ pub fn parse_table(text: &str, name: &str, spec: &TableSpec) -> Result<Table> {
                 "internal: a log format with unit overrides was used without a robot (use TableSpec::with_format)".into(),
             ))
         }
-    };
-    // The csv reader counts a CRLF file's lines one short: read it with LF line ends.
-    let unix;
-    let text = if text.contains('\r') {
-        unix = text.replace("\r\n", "\n");
-        unix.as_str()
-    } else {
-        text
     };
     let delimiter = format.delimiter.unwrap_or_else(|| detect_delimiter(text));
     if delimiter == b',' && format.decimal == crate::io::logformat::Decimal::Comma {
@@ -482,61 +653,70 @@ pub fn parse_table(text: &str, name: &str, spec: &TableSpec) -> Result<Table> {
         .iter()
         .map(|(c, _)| scale.get(c).copied().unwrap_or(1.0))
         .collect();
-    let ctx = RowContext {
-        name,
-        headers: &headers,
-        numeric: &numeric_idx,
-        scales: &scales,
-        text: &text_idx,
-        keep_raw: spec.keep_raw,
-        decimal: format.decimal,
-        delimiter,
-    };
-    let mut rows = match parallel_body(text, &rdr, &ctx) {
-        Some((start, parts)) => {
-            // Contiguous pieces of the body, each starting at a line start, read on their own;
-            // the first piece's error in file order is the error a single reader meets first.
-            let pieces = split_lines(&text[start..], parts);
-            let mut base = text[..start].bytes().filter(|b| *b == b'\n').count() as u64;
-            let mut jobs = Vec::with_capacity(pieces.len());
-            for piece in &pieces {
-                jobs.push((*piece, base));
-                base += piece.bytes().filter(|b| *b == b'\n').count() as u64;
-            }
-            let ctx = &ctx;
-            let results: Vec<Result<Rows>> = std::thread::scope(|sc| {
-                let handles: Vec<_> = jobs
-                    .into_iter()
-                    .map(|(piece, base)| {
-                        sc.spawn(move || {
-                            let rdr = ctx
-                                .reader()
-                                .has_headers(false)
-                                .flexible(true)
-                                .from_reader(piece.as_bytes());
-                            read_rows(rdr, piece.as_bytes(), base, ctx)
-                        })
-                    })
-                    .collect();
-                handles
-                    .into_iter()
-                    .map(|h| {
-                        h.join().unwrap_or_else(|_| {
-                            Err(Error::Failed(
-                                "internal: a log-reading thread failed".into(),
-                            ))
-                        })
-                    })
-                    .collect()
-            });
-            let mut all = Rows::new(ctx);
-            for r in results {
-                all.append(r?);
-            }
-            all
-        }
-        None => read_rows(rdr, text.as_bytes(), 0, &ctx)?,
-    };
+    Ok((
+        Prepared {
+            headers,
+            numeric_idx,
+            text_idx,
+            scales,
+            delimiter,
+        },
+        rdr,
+    ))
+}
+
+/// Contiguous pieces of `body` (which starts at a line start after line `base` of the log), at
+/// most `parts`, read on their own on as many threads and joined in order; the first piece's
+/// error in file order is the error a single reader meets first.
+fn read_pieces(body: &str, mut base: u64, parts: usize, ctx: &RowContext) -> Result<Rows> {
+    let pieces = split_lines(body, parts);
+    let mut jobs = Vec::with_capacity(pieces.len());
+    for piece in &pieces {
+        jobs.push((*piece, base));
+        base += piece.bytes().filter(|b| *b == b'\n').count() as u64;
+    }
+    let results: Vec<Result<Rows>> = std::thread::scope(|sc| {
+        let handles: Vec<_> = jobs
+            .into_iter()
+            .map(|(piece, base)| {
+                sc.spawn(move || {
+                    let rdr = ctx
+                        .reader()
+                        .has_headers(false)
+                        .flexible(true)
+                        .from_reader(piece.as_bytes());
+                    read_rows(rdr, piece.as_bytes(), base, ctx)
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join().unwrap_or_else(|_| {
+                    Err(Error::Failed(
+                        "internal: a log-reading thread failed".into(),
+                    ))
+                })
+            })
+            .collect()
+    });
+    let mut all = Rows::new(ctx);
+    for r in results {
+        all.append(r?);
+    }
+    Ok(all)
+}
+
+/// The table of the rows read with the header `prep`: rotation vectors turned into roll, pitch,
+/// yaw when the format says so.
+fn finish(mut rows: Rows, prep: Prepared, name: &str, spec: &TableSpec) -> Result<Table> {
+    let format = &spec.format;
+    let Prepared {
+        headers,
+        numeric_idx,
+        text_idx,
+        ..
+    } = prep;
     let numeric = &mut rows.numeric;
     let lines = &rows.lines;
     if format.orientation == Orientation::RotVec {
@@ -633,6 +813,15 @@ impl Rows {
             raw: Vec::new(),
         }
     }
+    fn reserve(&mut self, n: usize) {
+        for a in &mut self.numeric {
+            a.reserve(n);
+        }
+        for a in &mut self.texts {
+            a.reserve(n);
+        }
+        self.lines.reserve(n);
+    }
     fn append(&mut self, mut other: Rows) {
         for (a, b) in self.numeric.iter_mut().zip(&mut other.numeric) {
             a.append(b);
@@ -659,16 +848,20 @@ fn parallel_body(text: &str, rdr: &csv::Reader<&[u8]>, ctx: &RowContext) -> Opti
     {
         return None;
     }
-    let b = text.as_bytes();
+    Some((body_start(text.as_bytes(), rdr)?, threads))
+}
+
+/// The line start after the header that `rdr`, a reader of `b`, has read; `None` when the
+/// header does not end with a line end.
+fn body_start(b: &[u8], rdr: &csv::Reader<&[u8]>) -> Option<usize> {
     let at = rdr.position().byte() as usize;
-    let start = if at > 0 && at <= b.len() && b[at - 1] == b'\n' {
-        at
+    if at > 0 && at <= b.len() && b[at - 1] == b'\n' {
+        Some(at)
     } else if at < b.len() && b[at] == b'\n' {
-        at + 1
+        Some(at + 1)
     } else {
-        return None;
-    };
-    Some((start, threads))
+        None
+    }
 }
 
 /// `text` cut into at most `parts` pieces of about equal length, each ending after a line end
@@ -948,6 +1141,92 @@ mod tests {
                 "{e}"
             );
         }
+    }
+
+    /// A log over [`PARALLEL_BYTES`] with comments, blank lines and a text column in its body.
+    fn big_log() -> String {
+        let mut text = String::from("# a comment\nid,q1,q2,x\n");
+        let mut i = 0u64;
+        while text.len() < PARALLEL_BYTES + (1 << 20) {
+            match i % 40_000 {
+                7 => text.push_str("# note\n"),
+                9 => text.push('\n'),
+                _ => {}
+            }
+            let v = i as f64 * 0.001 - 17.25;
+            text.push_str(&format!("r{i}, {v},{},{}\n", -v, i));
+            i += 1;
+        }
+        text
+    }
+
+    #[test]
+    fn a_large_file_read_in_chunks_is_read_as_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("big.csv");
+        let text = big_log();
+        let spec = TableSpec::required(&["q1", "q2"])
+            .optional(&["x"])
+            .text(&["id"]);
+        let chunked = |t: &str| {
+            std::fs::write(&path, t).unwrap();
+            read_file_in_chunks(&path, "big.csv", &spec, 1 << 20)
+        };
+        let whole = parse_table(&text, "big.csv", &spec).unwrap();
+        let t = chunked(&text).unwrap().expect("read in chunks");
+        assert_eq!(t.len(), whole.len());
+        assert_eq!(t.lines, whole.lines);
+        assert_eq!(t.headers, whole.headers);
+        for c in ["q1", "q2", "x"] {
+            assert_eq!(t.col(c), whole.col(c), "{c}");
+        }
+        assert_eq!(t.text_col("id"), whole.text_col("id"));
+        // An error in a late chunk, or in two chunks: the first in file order, with its line.
+        let lines: Vec<&str> = text.lines().collect();
+        for bad in [
+            vec![lines.len() - 2],
+            vec![lines.len() / 3, lines.len() - 2],
+        ] {
+            for row in ["x,abc,1,2", "x,1,2", "x,1,2,3,4"] {
+                let mut l = lines.clone();
+                for &b in &bad {
+                    l[b] = row;
+                }
+                let t = l.join("\n") + "\n";
+                let expect = parse_table(&t, "big.csv", &spec).unwrap_err().to_string();
+                assert!(
+                    expect.starts_with(&format!("big.csv:{}", bad[0] + 1)),
+                    "{expect}"
+                );
+                assert_eq!(chunked(&t).unwrap_err().to_string(), expect);
+            }
+        }
+        // What a chunk cannot hold as it is: the whole file is read instead.
+        let last = lines.len() - 1;
+        for (row, why) in [
+            ("\"r\",1,2,3", "quote"),
+            ("r,1,2,3\r", "CR"),
+            ("r,\u{b0}1,2,3", ""),
+        ] {
+            let mut l = lines.clone();
+            l[last] = row;
+            let t = l.join("\n") + "\n";
+            if why.is_empty() {
+                // Not UTF-8 in the last chunk (Windows-1252 degree sign).
+                let mut b = t.into_bytes();
+                let at = b.len() - 8;
+                b.splice(at..at + 2, [0xB0]);
+                std::fs::write(&path, &b).unwrap();
+                let r = read_file_in_chunks(&path, "big.csv", &spec, 1 << 20).unwrap();
+                assert!(r.is_none());
+            } else {
+                assert!(chunked(&t).unwrap().is_none(), "{why}");
+            }
+        }
+        assert!(chunked(&("\u{feff}".to_string() + &text))
+            .unwrap()
+            .is_none());
+        assert!(chunked(&text[..1000]).unwrap().is_none(), "small");
     }
 
     #[test]
