@@ -211,8 +211,10 @@ fn read_file_in_chunks(
     };
     let parts = crate::parallel::threads();
     let mut base = text[..start].bytes().filter(|b| *b == b'\n').count() as u64;
-    let mut rows = read_pieces(&text[start..], base, parts, &ctx)?;
-    base += text[start..].bytes().filter(|b| *b == b'\n').count() as u64;
+    let Some((mut rows, newlines)) = read_chunk(&buf[start..end], base, parts, &ctx)? else {
+        return Ok(None);
+    };
+    base += newlines;
     // Room for the rows still to come, estimated from the first chunk's (with a margin: pages
     // reserved and never written cost no memory).
     let per_row = (end - start) / rows.lines.len().max(1);
@@ -224,33 +226,116 @@ fn read_file_in_chunks(
             Some(e) => e,
             None => return Ok(None),
         };
-        let Some(text) = plain_text(&buf[..end]) else {
+        let Some((piece, newlines)) = read_chunk(&buf[..end], base, parts, &ctx)? else {
             return Ok(None);
         };
-        rows.append(read_pieces(text, base, parts, &ctx)?);
-        base += text.bytes().filter(|b| *b == b'\n').count() as u64;
+        rows.append(piece);
+        base += newlines;
     }
     drop(buf);
     finish(rows, prep, name, spec).map(Some)
 }
 
-/// Append up to `want` bytes of `file` to `buf`; false when the file ended.
-fn fill(file: &mut std::fs::File, buf: &mut Vec<u8>, want: usize) -> std::io::Result<bool> {
-    let from = buf.len();
-    buf.resize(from + want, 0);
-    let mut n = from;
-    while n < buf.len() {
-        match file.read(&mut buf[n..]) {
-            Ok(0) => {
-                buf.truncate(n);
-                return Ok(false);
-            }
-            Ok(k) => n += k,
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => return Err(e),
-        }
+/// The rows of `body`, a chunk of a log after line `base` that starts at a line start, read in
+/// at most `parts` pieces on as many threads, and its number of line ends; `None` when a piece
+/// is not [`plain_text`]. Each piece checks its bytes, counts its line ends and reads its rows
+/// numbered from 0 at the same time; the rows' lines are then moved by the pieces before it. A
+/// piece with an error is read again with its real first line, so that the message names it.
+fn read_chunk(
+    body: &[u8],
+    base: u64,
+    parts: usize,
+    ctx: &RowContext,
+) -> Result<Option<(Rows, u64)>> {
+    let pieces = split_byte_lines(body, parts);
+    type Piece<'p> = Option<(&'p str, u64, Result<Rows>)>;
+    fn read<'p>(piece: &'p [u8], ctx: &RowContext) -> Piece<'p> {
+        let text = plain_text(piece)?;
+        let newlines = piece.iter().map(|b| (*b == b'\n') as u64).sum();
+        let rdr = ctx
+            .reader()
+            .has_headers(false)
+            .flexible(true)
+            .from_reader(piece);
+        Some((text, newlines, read_rows(rdr, piece, 0, ctx)))
     }
-    Ok(true)
+    let results: Vec<Piece> = if pieces.len() == 1 {
+        vec![read(pieces[0], ctx)]
+    } else {
+        std::thread::scope(|sc| {
+            let handles: Vec<_> = pieces
+                .iter()
+                .map(|piece| sc.spawn(move || read(piece, ctx)))
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| {
+                    h.join().unwrap_or_else(|_| {
+                        Some((
+                            "",
+                            0,
+                            Err(Error::Failed(
+                                "internal: a log-reading thread failed".into(),
+                            )),
+                        ))
+                    })
+                })
+                .collect()
+        })
+    };
+    let mut all = Rows::new(ctx);
+    let mut at = base;
+    for r in results {
+        let Some((text, newlines, rows)) = r else {
+            return Ok(None);
+        };
+        let mut rows = match rows {
+            Ok(rows) => rows,
+            Err(_) => {
+                let rdr = ctx
+                    .reader()
+                    .has_headers(false)
+                    .flexible(true)
+                    .from_reader(text.as_bytes());
+                return Err(read_rows(rdr, text.as_bytes(), at, ctx)
+                    .err()
+                    .unwrap_or_else(|| {
+                        Error::Failed("internal: a log piece read twice gave two answers".into())
+                    }));
+            }
+        };
+        for l in &mut rows.lines {
+            *l += at;
+        }
+        all.append(rows);
+        at += newlines;
+    }
+    Ok(Some((all, at - base)))
+}
+
+/// `body` cut into at most `parts` pieces of about equal length, each ending after a line end
+/// (the last at the end of `body`).
+fn split_byte_lines(b: &[u8], parts: usize) -> Vec<&[u8]> {
+    let mut pieces = Vec::with_capacity(parts);
+    let mut from = 0;
+    for k in 1..parts {
+        let target = (b.len() * k / parts).max(from);
+        let Some(nl) = b[target..].iter().position(|c| *c == b'\n') else {
+            break;
+        };
+        let end = target + nl + 1;
+        pieces.push(&b[from..end]);
+        from = end;
+    }
+    pieces.push(&b[from..]);
+    pieces
+}
+
+/// Append up to `want` bytes of `file` to `buf` (into its spare room, without zeroing it
+/// first); false when the file ended.
+fn fill(file: &mut std::fs::File, buf: &mut Vec<u8>, want: usize) -> std::io::Result<bool> {
+    let got = Read::take(&mut *file, want as u64).read_to_end(buf)?;
+    Ok(got == want)
 }
 
 /// Where a chunk of a log ends: after its last line end, or at its end when the file ended;
@@ -264,9 +349,14 @@ fn cut_after_line(buf: &[u8], more: bool) -> Option<usize> {
 }
 
 /// A chunk as text when a reader of the whole log would read it as it is: UTF-8, no CR (the
-/// whole-text path rewrites CRLF) and no quote (a quoted field may hold a line end).
+/// whole-text path rewrites CRLF) and no quote (a quoted field may hold a line end). The bytes
+/// are scanned 64 at a time without stopping early, which the compiler vectorises.
 fn plain_text(bytes: &[u8]) -> Option<&str> {
-    if bytes.iter().any(|b| *b == b'\r' || *b == b'"') {
+    let odd = bytes.chunks(64).any(|c| {
+        c.iter()
+            .fold(false, |a, b| a | (*b == b'\r') | (*b == b'"'))
+    });
+    if odd {
         return None;
     }
     std::str::from_utf8(bytes).ok()
@@ -867,20 +957,14 @@ fn body_start(b: &[u8], rdr: &csv::Reader<&[u8]>) -> Option<usize> {
 /// `text` cut into at most `parts` pieces of about equal length, each ending after a line end
 /// (the last at the end of `text`).
 fn split_lines(text: &str, parts: usize) -> Vec<&str> {
-    let b = text.as_bytes();
-    let mut pieces = Vec::with_capacity(parts);
     let mut from = 0;
-    for k in 1..parts {
-        let target = (b.len() * k / parts).max(from);
-        let Some(nl) = b[target..].iter().position(|c| *c == b'\n') else {
-            break;
-        };
-        let end = target + nl + 1;
-        pieces.push(&text[from..end]);
-        from = end;
-    }
-    pieces.push(&text[from..]);
-    pieces
+    split_byte_lines(text.as_bytes(), parts)
+        .into_iter()
+        .map(|p| {
+            from += p.len();
+            &text[from - p.len()..from]
+        })
+        .collect()
 }
 
 /// Read every row of `rdr`, a reader of `body` positioned after the header, checking each as
