@@ -462,41 +462,13 @@ impl IkSolver {
     }
 }
 
-/// Solve `a x = b` for a symmetric positive definite `n x n` matrix `a` (row-major, destroyed).
-/// Returns false when `a` is not numerically positive definite.
+/// Solve `a x = b` for a symmetric positive definite `n x n` matrix `a` (row-major, destroyed)
+/// by [`crate::solve::cholesky`]. Returns false when `a` is not numerically positive definite.
 fn cholesky_solve(a: &mut [f64], b: &[f64], x: &mut [f64], n: usize) -> bool {
-    for j in 0..n {
-        let mut d = a[j * n + j];
-        for k in 0..j {
-            d -= a[j * n + k] * a[j * n + k];
-        }
-        if d.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) || !d.is_finite() {
-            return false;
-        }
-        let d = d.sqrt();
-        a[j * n + j] = d;
-        for i in j + 1..n {
-            let mut v = a[i * n + j];
-            for k in 0..j {
-                v -= a[i * n + k] * a[j * n + k];
-            }
-            a[i * n + j] = v / d;
-        }
+    if !crate::solve::cholesky::factor(a, n) {
+        return false;
     }
-    for i in 0..n {
-        let mut v = b[i];
-        for k in 0..i {
-            v -= a[i * n + k] * x[k];
-        }
-        x[i] = v / a[i * n + i];
-    }
-    for i in (0..n).rev() {
-        let mut v = x[i];
-        for k in i + 1..n {
-            v -= a[k * n + i] * x[k];
-        }
-        x[i] = v / a[i * n + i];
-    }
+    crate::solve::cholesky::solve_factored(a, b, x, n);
     true
 }
 

@@ -23,6 +23,7 @@
 //!
 //! Everything is sequential and ties go to the lowest index, so a design depends only on the pool.
 
+use crate::solve::cholesky;
 use nalgebra::DMatrix;
 
 /// Blocks of a column-scaled Jacobian, `rows` x `dim` each, row-major, stored flat.
@@ -113,34 +114,10 @@ fn times_transpose(g: &[f64], r: usize, b: &[f64], s: usize, p: usize, out: &mut
 /// Largest block size (rows per measurement) the small-matrix helpers handle.
 const MAX_ROWS: usize = 6;
 
-/// Cholesky factor (lower, row-major) of a symmetric `n` x `n` matrix in place; false when it is
-/// not positive definite.
-fn cholesky(a: &mut [f64], n: usize) -> bool {
-    for j in 0..n {
-        let mut d = a[j * n + j];
-        for k in 0..j {
-            d -= a[j * n + k] * a[j * n + k];
-        }
-        if d.is_nan() || d <= 0.0 || !d.is_finite() {
-            return false;
-        }
-        let d = d.sqrt();
-        a[j * n + j] = d;
-        for i in j + 1..n {
-            let mut s = a[i * n + j];
-            for k in 0..j {
-                s -= a[i * n + k] * a[j * n + k];
-            }
-            a[i * n + j] = s / d;
-        }
-    }
-    true
-}
-
 /// `log det` of a symmetric positive definite `n` x `n` row-major matrix, `-inf` if it is not.
 fn logdet(a: &[f64], n: usize) -> f64 {
     let mut l = a.to_vec();
-    if !cholesky(&mut l, n) {
+    if !cholesky::factor(&mut l, n) {
         return f64::NEG_INFINITY;
     }
     (0..n).map(|i| 2.0 * l[i * n + i].ln()).sum()
@@ -156,7 +133,7 @@ fn factor_identity_plus(s: &[f64], r: usize, sign: f64) -> Option<[f64; MAX_ROWS
     for k in 0..r {
         a[k * r + k] += 1.0;
     }
-    cholesky(&mut a[..r * r], r).then_some(a)
+    cholesky::factor(&mut a[..r * r], r).then_some(a)
 }
 
 /// `det(I + sign * S)` for a symmetric `r` x `r` row-major `s` (`r <= 6`), 0 when that matrix
