@@ -582,7 +582,7 @@ impl Input<'_> {
 /// Identify `robot`'s parameters `params` from any measurements: the one entry of `kincal
 /// identify`. Each kind's front half ([`identify`] through [`super::campaigns::identify`] for
 /// logs, [`super::touches::identify_planes`] for touches) reads, splits, checks, places the frame,
-/// analyses identifiability, solves and computes the statistics; [`finish`] is their one back half.
+/// analyses identifiability, solves and computes the statistics; `finish` is their one back half.
 pub fn run(robot: &Robot, params: &ParamSet, input: Input, cfg: &Config) -> Result<Identified> {
     match input {
         Input::Log { data, meta } => super::campaigns::identify(robot, params, data, meta, cfg),
@@ -1082,7 +1082,7 @@ fn judge(
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FrameStrategy {
     /// A tool-frame log (points, poses): the base registered and identified, registered and
-    /// held, or the robot file's ([`BaseMode`]; [`place_base`]).
+    /// held, or the robot file's ([`BaseMode`], the registration of `place_base`).
     Base(BaseMode),
     /// Probe touches: the plane unknowns of [`crate::measure::planes::problem::PlaneModel`] and
     /// the gauges of [`crate::measure::planes::observe`]; the robot's base is the file's.

@@ -262,3 +262,86 @@ impl Measurements {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    //! What `Measurements` answers for each kind agrees with that kind's own `Problem`: a new
+    //! tool-frame kind's arm is checked by adding its data to `kinds`.
+    use super::*;
+    use crate::kinematics::{rpy_matrix, Compiled};
+    use crate::robot::Robot;
+    use rand::SeedableRng;
+
+    fn kinds(robot: &Robot) -> Vec<Measurements> {
+        let chain = robot.chain();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let qs = crate::simulate::random_configurations(robot, 4, &mut rng);
+        let (mut points, mut poses) = (Points::new(robot.dof()), Poses::new(robot.dof()));
+        for (k, q) in qs.iter().enumerate() {
+            let f = chain.fk(q);
+            let off = Vector3::new(0.3, -0.2, 0.1) * (k as f64 + 1.0);
+            points.push(q, f.p + off);
+            poses.push(
+                q,
+                f.p + off,
+                rpy_matrix([0.01, -0.02, 0.005 * k as f64]) * f.r,
+            );
+        }
+        vec![Measurements::Points(points), Measurements::Poses(poses)]
+    }
+
+    #[test]
+    fn every_kind_answers_as_its_problem_does() {
+        let robot = Robot::from_file(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/robots/ur5.toml"
+        )))
+        .unwrap();
+        let chain = robot.chain();
+        let (elements, w) = (vec![2, 5, 9, 14], 400.0);
+        for data in kinds(&robot) {
+            let kind = data.kind();
+            let problem = data.problem(&chain, elements.clone(), w);
+            let rows = data.rows_per_measurement();
+            assert_eq!(problem.max_rows(), rows, "{kind:?}");
+            assert_eq!(problem.blocks(), data.len());
+            assert_eq!(problem.magnitude(), data.magnitude(w));
+            assert_eq!(
+                Measurements::placeholder(kind, 6, &[vec![0.0; 6]]).kind(),
+                kind
+            );
+            assert_eq!(
+                data.registrable_points().is_some(),
+                kind == MeasureKind::Points
+            );
+            let mut compiled = Compiled::new(&chain, &elements);
+            let mut tw = vec![Twist::default(); elements.len()];
+            let x = vec![0.0; elements.len()];
+            let mut seen = 0;
+            problem.eval(&x, 0..data.len(), true, &mut |i, r, j| {
+                let f = compiled.fk_jacobian(data.joints(i), &mut tw);
+                let (mut mr, mut mj) = (vec![0.0; rows], vec![0.0; rows * elements.len()]);
+                data.residual(i, &f, w, &mut mr);
+                data.jacobian(&tw, w, &mut mj);
+                assert_eq!(r, &mr[..], "{kind:?} residual {i}");
+                assert_eq!(j, &mj[..], "{kind:?} Jacobian {i}");
+                // The squared errors are the residual's position rows and its orientation rows
+                // over the weight.
+                let (sp, sr) = data.squared_errors(i, &f);
+                let pos: f64 = r[..3].iter().map(|v| v * v).sum();
+                let ori: f64 = r[3..].iter().map(|v| v * v).sum::<f64>() / (w * w);
+                assert!(
+                    (sp - pos).abs() <= 1e-12 * pos.max(1.0),
+                    "{kind:?} {sp} {pos}"
+                );
+                assert!(
+                    (sr - ori).abs() <= 1e-12 * ori.max(1e-6),
+                    "{kind:?} {sr} {ori}"
+                );
+                assert_eq!(data.has_orientation(), sr > 0.0, "{kind:?}");
+                seen += 1;
+            });
+            assert_eq!(seen, data.len());
+        }
+    }
+}
