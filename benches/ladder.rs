@@ -10,6 +10,13 @@
 //! 24.6 CPU s, whole CLI process, loaded machine). Issue #18 asks for the ladder on 2,000
 //! points in under 10 s on 2 cores and a fixed model in well under a second.
 //!
+//! Two fixed models are timed: the terms the ladder chose on series A with its splines on joints
+//! 1-3 only (388 parameters), and the widest, those terms as chosen (`+spline:2@1-3,5`, about 450
+//! coefficients),
+//! each against the last figure recorded for it in docs/benchmarks.md (the quiet-machine table
+//! of main 41498b6: 0.92 CPU s for the 388-parameter fit, 3.4 CPU s, the lower end of its range,
+//! for series A's 459-coefficient fit on its 2,382 real points).
+//!
 //! The truth: robots/ur10.toml with geometric errors, an unknown measurement frame, joint-angle
 //! errors of gear orders on joints 1-3 (tens of arcseconds) and a gravity deflection of joints
 //! 2 and 3, measured with 0.02 mm noise, at joints drawn uniformly over the ranges of the UR10
@@ -33,8 +40,19 @@ use std::hint::black_box;
 /// (docs/models.md, issue #18).
 const PREVIOUS_LADDER_CPU_S: f64 = 24.6;
 
-/// The fixed model timed: the terms the ladder chose on the UR10 series A.
+/// The fixed model timed: the terms the ladder chose on the UR10 series A, splines on joints 1-3.
 const FIXED: &str = "geometric+compliance+harmonics:8,17,23,25@1+harmonics:6,10,14,17,24,29@2+harmonics:8,17@3+spline:2@1-3";
+
+/// The widest fixed model: the terms the ladder chose on the UR10 series A (docs/models.md).
+const WIDEST: &str = "geometric+compliance+harmonics:8,17,23,25@1+harmonics:6,10,14,17,24,29@2+harmonics:8,17@3+spline:2@1-3,5";
+
+/// The last recorded CPU seconds of [`FIXED`] in this bench (docs/benchmarks.md, main 41498b6,
+/// quiet machine).
+const PREVIOUS_FIXED_CPU_S: f64 = 0.92;
+
+/// The last recorded CPU seconds of [`WIDEST`], on the 2,382 real points of series A (the same
+/// table: 3.4-4.5 s, the lower end taken).
+const PREVIOUS_WIDEST_CPU_S: f64 = 3.4;
 
 /// Joint ranges (deg) of the UR10 ipa series A.
 const RANGES_DEG: [[f64; 2]; 6] = [
@@ -111,18 +129,23 @@ fn main() {
     let (geo_wall, geo_cpu) = common::median(samples, || {
         fit(&set, &geometric);
     });
-    // A fixed model with maps.
-    let spec = ModelSpec::parse(FIXED).unwrap();
-    let em = ErrorModel::for_data(&robot, &spec, &data).unwrap();
-    let fixed_set = params::select_with_terms(&robot, &em.params(), None, "bench").unwrap();
-    let fixed = Config {
-        model: Some(em),
-        ..Config::default()
+    // Fixed models with maps: parameters identified, median wall and CPU seconds.
+    let fixed_fit = |terms: &str| {
+        let spec = ModelSpec::parse(terms).unwrap();
+        let em = ErrorModel::for_data(&robot, &spec, &data).unwrap();
+        let fixed_set = params::select_with_terms(&robot, &em.params(), None, "bench").unwrap();
+        let fixed = Config {
+            model: Some(em),
+            ..Config::default()
+        };
+        let mut fixed_params = 0;
+        let (wall, cpu) = common::median(samples, || {
+            fixed_params = fit(&fixed_set, &fixed).report.parameters.len();
+        });
+        (fixed_params, wall, cpu)
     };
-    let mut fixed_params = 0;
-    let (fix_wall, fix_cpu) = common::median(samples, || {
-        fixed_params = fit(&fixed_set, &fixed).report.parameters.len();
-    });
+    let (fixed_params, fix_wall, fix_cpu) = fixed_fit(FIXED);
+    let (widest_params, wide_wall, wide_cpu) = fixed_fit(WIDEST);
     // The whole ladder, 5-fold.
     let auto = Config {
         auto_model: true,
@@ -142,17 +165,23 @@ fn main() {
     );
     println!(
         "{:<24} {:>8} {:>8} {:>12} {:>14}",
-        "fit", "CPU s", "wall s", "/geometric", "/prev. release"
+        "fit", "CPU s", "wall s", "/geometric", "/last recorded"
     );
     println!(
         "{:<24} {geo_cpu:8.3} {geo_wall:8.3} {:>12} {:>14}",
         "geometric", "1.0", "-"
     );
     println!(
-        "{:<24} {fix_cpu:8.3} {fix_wall:8.3} {:12.1} {:>14}",
+        "{:<24} {fix_cpu:8.3} {fix_wall:8.3} {:12.1} {:14.2}",
         format!("fixed, {fixed_params} parameters"),
         fix_cpu / geo_cpu,
-        "-"
+        fix_cpu / PREVIOUS_FIXED_CPU_S
+    );
+    println!(
+        "{:<24} {wide_cpu:8.3} {wide_wall:8.3} {:12.1} {:14.2}",
+        format!("fixed, {widest_params} parameters"),
+        wide_cpu / geo_cpu,
+        wide_cpu / PREVIOUS_WIDEST_CPU_S
     );
     println!(
         "{:<24} {lad_cpu:8.3} {lad_wall:8.3} {:12.1} {:14.2}",

@@ -765,31 +765,10 @@ pub fn apply(
     out: &mut [Twist],
 ) -> Frame {
     model.basis_with(q, payload, basis);
-    let mut qe = q.to_vec();
-    model.add_correction(&mut qe, basis, coef);
-    let tilts = if model.tilts.is_empty() {
-        Vec::new()
-    } else {
-        model.tilt_angles(chain, basis, coef)
-    };
     if out.is_empty() {
-        return if tilts.is_empty() {
-            chain.fk(&qe)
-        } else {
-            tilted_fk(chain, &qe, &tilts)
-        };
+        return apply_basis(chain, model, coef, q, basis, None);
     }
-    which.clear();
-    which.extend_from_slice(elements);
-    which.extend_from_slice(&chain.joint_elements);
-    let nw = which.len();
-    tw.resize(nw + tilts.len(), Twist::default());
-    let f = if tilts.is_empty() {
-        chain.fk_jacobian(&qe, which, tw)
-    } else {
-        let (jw, tt) = tw.split_at_mut(nw);
-        tilted_fk_jacobian(chain, &qe, &tilts, which, jw, tt)
-    };
+    let f = apply_basis(chain, model, coef, q, basis, Some((elements, which, tw)));
     let ne = elements.len();
     out[..ne].copy_from_slice(&tw[..ne]);
     for o in out[ne..].iter_mut() {
@@ -797,18 +776,7 @@ pub fn apply(
     }
     for &(i, phi) in basis.iter() {
         if let Some(col) = free[i] {
-            let t = &model.terms[i];
-            let jt = match t.tilt {
-                None => tw[ne + t.joint],
-                Some(a) => {
-                    let s = model
-                        .tilts
-                        .iter()
-                        .position(|&x| x == (t.joint, a))
-                        .expect("tilt listed at build");
-                    tw[nw + s]
-                }
-            };
+            let jt = term_twist(model, chain, tw, ne, i);
             out[ne + col] = Twist {
                 lin: jt.lin * phi,
                 ang: jt.ang * phi,
@@ -816,6 +784,64 @@ pub fn apply(
         }
     }
     f
+}
+
+/// [`apply`] from the basis values `basis` at `q` ([`ErrorModel::basis_with`], which depend only
+/// on the commanded joints and the payload, so a problem computes them once per row): the tool
+/// frame, and with `jac = Some((elements, which, tw))` the twists `tw` of the chain elements
+/// `elements`, then of every joint element, then of every tilt ([`term_twist`] reads a
+/// coefficient's from them); `which` is scratch.
+pub fn apply_basis(
+    chain: &Chain,
+    model: &ErrorModel,
+    coef: &[f64],
+    q: &[f64],
+    basis: &[(usize, f64)],
+    jac: Option<(&[usize], &mut Vec<usize>, &mut Vec<Twist>)>,
+) -> Frame {
+    let mut qe = q.to_vec();
+    model.add_correction(&mut qe, basis, coef);
+    let tilts = if model.tilts.is_empty() {
+        Vec::new()
+    } else {
+        model.tilt_angles(chain, basis, coef)
+    };
+    let Some((elements, which, tw)) = jac else {
+        return if tilts.is_empty() {
+            chain.fk(&qe)
+        } else {
+            tilted_fk(chain, &qe, &tilts)
+        };
+    };
+    which.clear();
+    which.extend_from_slice(elements);
+    which.extend_from_slice(&chain.joint_elements);
+    let nw = which.len();
+    tw.resize(nw + tilts.len(), Twist::default());
+    if tilts.is_empty() {
+        chain.fk_jacobian(&qe, which, tw)
+    } else {
+        let (jw, tt) = tw.split_at_mut(nw);
+        tilted_fk_jacobian(chain, &qe, &tilts, which, jw, tt)
+    }
+}
+
+/// The derivative of the tool pose with respect to coefficient `i` per unit of its basis value,
+/// from the twists `tw` of [`apply_basis`] (`ne` chain elements first): its joint's twist, or
+/// for a link tilt the tilt's.
+pub fn term_twist(model: &ErrorModel, chain: &Chain, tw: &[Twist], ne: usize, i: usize) -> Twist {
+    let t = &model.terms[i];
+    match t.tilt {
+        None => tw[ne + t.joint],
+        Some(a) => {
+            let s = model
+                .tilts
+                .iter()
+                .position(|&x| x == (t.joint, a))
+                .expect("tilt listed at build");
+            tw[ne + chain.joint_elements.len() + s]
+        }
+    }
 }
 
 /// Forward kinematics of `chain` at joints `q` with rotations `(element, axis, angle)` turned in

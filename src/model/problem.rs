@@ -3,7 +3,7 @@
 //! coefficient (ridge regression towards zero, Hoerl and Kennard 1970; Tikhonov form
 //! `min |r|^2 + sum_k (w c_k)^2`).
 
-use super::{apply, ErrorModel};
+use super::{apply_basis, term_twist, ErrorModel};
 use crate::kinematics::{rotation_vector, Chain, Twist};
 use crate::measure::Measurements;
 use crate::params::ParamSet;
@@ -28,6 +28,9 @@ pub struct ModelProblem<'a> {
     pub weight: f64,
     /// Prior rows: (column of `x`, weight in mm per coefficient unit).
     pub prior: Vec<(usize, f64)>,
+    /// The basis values of every measurement ([`ErrorModel::basis_with`]), computed at the first
+    /// evaluation: they depend on the commanded joints and the payload only, not on `x`.
+    basis: std::sync::OnceLock<Vec<Vec<(usize, f64)>>>,
 }
 
 impl<'a> ModelProblem<'a> {
@@ -72,7 +75,27 @@ impl<'a> ModelProblem<'a> {
             data,
             weight,
             prior,
+            basis: std::sync::OnceLock::new(),
         }
+    }
+
+    /// The basis values of every measurement, computed once.
+    fn bases(&self) -> &[Vec<(usize, f64)>] {
+        self.basis.get_or_init(|| {
+            crate::parallel::map_chunks(self.data.len(), |range| {
+                range
+                    .map(|i| {
+                        let mut b = Vec::new();
+                        self.model
+                            .basis_with(self.data.joints(i), self.data.payload(i), &mut b);
+                        b
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .into_iter()
+            .flatten()
+            .collect()
+        })
     }
 
     /// The chain and coefficients at parameters `x`.
@@ -175,14 +198,19 @@ impl ModelProblem<'_> {
     ) {
         let (chain, coef) = self.at(x);
         let n = self.dim();
+        let ne = self.elements.len();
         let mut free = vec![None; self.model.len()];
         for (k, &t) in self.terms.iter().enumerate() {
             free[t] = Some(k);
         }
+        let bases = self.bases();
         let rows = self.data.rows_per_measurement();
-        let mut out = vec![Twist::default(); if want_jac { n } else { 0 }];
+        // The Jacobian rows of one block: zero except the chain elements' columns and the
+        // columns of the row's non-zero basis values, which are set for the block and put back
+        // to zero after it (`set`), so every block sees the dense rows `apply` would give.
         let mut jac = vec![0.0; if want_jac { rows * n } else { 0 }];
-        let (mut which, mut basis, mut tw) = (Vec::new(), Vec::new(), Vec::new());
+        let mut set: Vec<usize> = Vec::new();
+        let (mut which, mut tw) = (Vec::new(), Vec::new());
         let m = self.data.len();
         let w = self.weight;
         for (s, i) in blocks {
@@ -197,40 +225,54 @@ impl ModelProblem<'_> {
                 continue;
             }
             let q = self.data.joints(i);
-            let f = apply(
+            let basis = &bases[i];
+            let f = apply_basis(
                 &chain,
                 self.model,
                 &coef,
                 q,
-                self.data.payload(i),
-                &self.elements,
-                &free,
-                &mut which,
-                &mut basis,
-                &mut tw,
-                &mut out,
+                basis,
+                want_jac.then_some((&self.elements[..], &mut which, &mut tw)),
             );
             let dp = f.p - self.data.position(i);
-            match self.data {
-                Measurements::Points(_) => {
-                    if want_jac {
-                        for (k, t) in out.iter().enumerate() {
-                            jac[k] = t.lin.x;
-                            jac[n + k] = t.lin.y;
-                            jac[2 * n + k] = t.lin.z;
-                        }
+            if want_jac {
+                for &k in &set {
+                    for a in 0..rows {
+                        jac[a * n + k] = 0.0;
                     }
-                    sink(s, &[dp.x, dp.y, dp.z], &jac);
                 }
-                Measurements::Poses(p) => {
-                    if want_jac {
-                        for (k, t) in out.iter().enumerate() {
-                            for a in 0..3 {
-                                jac[a * n + k] = t.lin[a];
-                                jac[(3 + a) * n + k] = t.ang[a] * w;
-                            }
+                set.clear();
+                let put = |jac: &mut [f64], k: usize, t: &Twist| match self.data {
+                    Measurements::Points(_) => {
+                        jac[k] = t.lin.x;
+                        jac[n + k] = t.lin.y;
+                        jac[2 * n + k] = t.lin.z;
+                    }
+                    Measurements::Poses(_) => {
+                        for a in 0..3 {
+                            jac[a * n + k] = t.lin[a];
+                            jac[(3 + a) * n + k] = t.ang[a] * w;
                         }
                     }
+                };
+                for (k, t) in tw[..ne].iter().enumerate() {
+                    put(&mut jac, k, t);
+                }
+                for &(t, phi) in basis {
+                    if let Some(col) = free[t] {
+                        let jt = term_twist(self.model, &chain, &tw, ne, t);
+                        let v = Twist {
+                            lin: jt.lin * phi,
+                            ang: jt.ang * phi,
+                        };
+                        put(&mut jac, ne + col, &v);
+                        set.push(ne + col);
+                    }
+                }
+            }
+            match self.data {
+                Measurements::Points(_) => sink(s, &[dp.x, dp.y, dp.z], &jac),
+                Measurements::Poses(p) => {
                     let dr = rotation_vector(&(f.r * p.r[i].transpose())) * w;
                     sink(s, &[dp.x, dp.y, dp.z, dr.x, dr.y, dr.z], &jac);
                 }

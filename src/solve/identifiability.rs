@@ -116,44 +116,27 @@ fn column_norms(jac: &DMatrix<f64>) -> Vec<f64> {
 /// `d` its projections, so its least-squares combination of the kept columns is `R^-1 d`: one
 /// triangular solve per dependent column instead of a factorisation of the kept columns each time.
 pub fn rank(jac: &DMatrix<f64>, names: &[String], priority: &[usize], tolerance: f64) -> Rank {
-    let m = jac.nrows();
     let norms = column_norms(jac);
-    let max_norm = norms.iter().cloned().fold(0.0, f64::max);
-    let mut basis: Vec<DVector<f64>> = Vec::new(); // orthonormal
-                                                   // Column k of R: the projections of kept column k on basis vectors 0..k, then its residual.
+    let steps = orthogonalise(jac, &norms, priority, tolerance);
     let mut r_cols: Vec<Vec<f64>> = Vec::new();
     let mut kept: Vec<usize> = Vec::new();
     let mut unident = Vec::new();
-    for &c in priority {
-        if norms[c] <= 1e-12 * max_norm.max(1e-300) || norms[c] == 0.0 {
-            unident.push(Unidentifiable {
+    for (c, step) in steps {
+        match step {
+            Step::Zero => unident.push(Unidentifiable {
                 index: c,
                 name: names[c].clone(),
                 why: "does not affect the measurements".into(),
-            });
-            continue;
-        }
-        let mut v: DVector<f64> = jac.column(c) / norms[c];
-        let mut proj = vec![0.0; basis.len()];
-        for _ in 0..2 {
-            for (b, p) in basis.iter().zip(proj.iter_mut()) {
-                let d = b.dot(&v);
-                v.axpy(-d, b, 1.0);
-                *p += d;
+            }),
+            Step::Kept(r) => {
+                r_cols.push(r);
+                kept.push(c);
             }
-        }
-        let res = v.norm();
-        if res > tolerance && m > kept.len() {
-            basis.push(v / res);
-            proj.push(res);
-            r_cols.push(proj);
-            kept.push(c);
-        } else {
-            unident.push(Unidentifiable {
+            Step::Dependent(proj) => unident.push(Unidentifiable {
                 index: c,
                 name: names[c].clone(),
                 why: explain(&r_cols, &proj, &kept, names),
-            });
+            }),
         }
     }
     kept.sort_unstable();
@@ -162,6 +145,289 @@ pub fn rank(jac: &DMatrix<f64>, names: &[String], priority: &[usize], tolerance:
         identifiable: kept,
         unidentifiable: unident,
     }
+}
+
+/// What [`orthogonalise`] found for one column.
+#[derive(Debug, Clone, PartialEq)]
+enum Step {
+    /// A zero column (or one below `1e-12` of the largest).
+    Zero,
+    /// Kept: its column of `R` (projections on the basis before it, then its residual).
+    Kept(Vec<f64>),
+    /// Dependent on the kept columns: its projections on them.
+    Dependent(Vec<f64>),
+}
+
+/// The Gram-Schmidt of [`rank`], column by column in `priority` order (`norms` the columns'
+/// lengths), on two threads when there are two cores and enough columns ([`LOOKAHEAD`]).
+///
+/// Each projection is one pass over the rows: the update of the column by the previous basis
+/// vector and its dot product with the next (nalgebra's eight-way `dot`, lane by lane) run in one
+/// loop, so a basis vector is read from memory once per pass instead of twice. The operations on
+/// every value are those of `b.dot(&v)` then `v.axpy(-d, b, 1.0)` in turn, in the same order: the
+/// same bytes (tested against that loop), on one thread or two.
+fn orthogonalise(
+    jac: &DMatrix<f64>,
+    norms: &[f64],
+    priority: &[usize],
+    tolerance: f64,
+) -> Vec<(usize, Step)> {
+    if crate::parallel::threads() >= 2 && priority.len() >= LOOKAHEAD {
+        orthogonalise_ahead(jac, norms, priority, tolerance)
+    } else {
+        orthogonalise_on_one(jac, norms, priority, tolerance)
+    }
+}
+
+/// Columns from which [`orthogonalise`] uses a second thread.
+const LOOKAHEAD: usize = 64;
+
+/// Whether column `c` counts as zero: below `1e-12` of the longest column, or exactly zero.
+fn is_zero(norms: &[f64], c: usize) -> bool {
+    let max_norm = norms.iter().cloned().fold(0.0, f64::max);
+    norms[c] <= 1e-12 * max_norm.max(1e-300) || norms[c] == 0.0
+}
+
+/// The first pass of column `v` over the basis vectors `basis` (from the first on): each
+/// projection `d` recorded as `0 + d` (the start of the reference's `*p += d` on a zero).
+fn first_pass(v: &mut [f64], basis: &[&[f64]], proj: &mut Vec<f64>) {
+    let Some(first) = basis.first() else {
+        return;
+    };
+    let mut d = dot8(first, v);
+    for (i, b) in basis.iter().enumerate() {
+        proj.push(0.0 + d);
+        match basis.get(i + 1) {
+            Some(next) => d = axpy_dot(v, -d, b, next),
+            None => {
+                axpy_dot(v, -d, b, &[]);
+            }
+        }
+    }
+}
+
+/// The second pass of `v` over the whole basis, adding each projection to `proj`.
+fn second_pass(v: &mut [f64], basis: &[&[f64]], proj: &mut [f64]) {
+    first_pass_into(v, basis, proj);
+}
+
+/// [`first_pass`] adding each projection to `proj[i]` instead of recording it.
+fn first_pass_into(v: &mut [f64], basis: &[&[f64]], proj: &mut [f64]) {
+    let Some(first) = basis.first() else {
+        return;
+    };
+    let mut d = dot8(first, v);
+    for (i, b) in basis.iter().enumerate() {
+        proj[i] += d;
+        match basis.get(i + 1) {
+            Some(next) => d = axpy_dot(v, -d, b, next),
+            None => {
+                axpy_dot(v, -d, b, &[]);
+            }
+        }
+    }
+}
+
+/// Keep or set aside column `c` from its orthogonalised `v` and projections `proj` on the `k`
+/// basis vectors: the new basis vector when kept.
+fn decide(
+    v: DVector<f64>,
+    mut proj: Vec<f64>,
+    m: usize,
+    k: usize,
+    tolerance: f64,
+) -> (Step, Option<Vec<f64>>) {
+    let res = v.norm();
+    if res > tolerance && m > k {
+        let b: Vec<f64> = (v / res).iter().copied().collect();
+        proj.push(res);
+        (Step::Kept(proj), Some(b))
+    } else {
+        (Step::Dependent(proj), None)
+    }
+}
+
+/// [`orthogonalise`] on the calling thread.
+fn orthogonalise_on_one(
+    jac: &DMatrix<f64>,
+    norms: &[f64],
+    priority: &[usize],
+    tolerance: f64,
+) -> Vec<(usize, Step)> {
+    let m = jac.nrows();
+    let mut basis: Vec<Vec<f64>> = Vec::new();
+    let mut steps = Vec::with_capacity(priority.len());
+    for &c in priority {
+        if is_zero(norms, c) {
+            steps.push((c, Step::Zero));
+            continue;
+        }
+        let mut v: DVector<f64> = jac.column(c) / norms[c];
+        let refs: Vec<&[f64]> = basis.iter().map(|b| b.as_slice()).collect();
+        let mut proj = Vec::with_capacity(refs.len() + 1);
+        first_pass(v.as_mut_slice(), &refs, &mut proj);
+        second_pass(v.as_mut_slice(), &refs, &mut proj);
+        let (step, b) = decide(v, proj, m, refs.len(), tolerance);
+        steps.push((c, step));
+        basis.extend(b);
+    }
+    steps
+}
+
+/// [`orthogonalise`] with a look-ahead thread: while this thread finishes a column (the rest of
+/// its first pass, its second pass, the decision), the helper makes the next column's first pass
+/// over the basis as it was when this column began, so each pass of each column runs over the
+/// basis vectors in order as on one thread.
+fn orthogonalise_ahead(
+    jac: &DMatrix<f64>,
+    norms: &[f64],
+    priority: &[usize],
+    tolerance: f64,
+) -> Vec<(usize, Step)> {
+    use std::sync::{mpsc, Arc};
+    let m = jac.nrows();
+    let live: Vec<usize> = priority
+        .iter()
+        .copied()
+        .filter(|&c| !is_zero(norms, c))
+        .collect();
+    let column = |c: usize| -> DVector<f64> { jac.column(c) / norms[c] };
+    let mut decided: Vec<(usize, Step)> = Vec::with_capacity(live.len());
+    std::thread::scope(|s| {
+        type Job = (usize, Vec<Arc<Vec<f64>>>);
+        let (to_helper, jobs) = mpsc::channel::<Job>();
+        let (to_main, done) = mpsc::channel::<(DVector<f64>, Vec<f64>)>();
+        let (live, column) = (&live, &column);
+        s.spawn(move || {
+            for (u, snapshot) in jobs {
+                let mut v = column(live[u]);
+                let refs: Vec<&[f64]> = snapshot.iter().map(|b| b.as_slice()).collect();
+                let mut proj = Vec::with_capacity(refs.len() + 1);
+                first_pass(v.as_mut_slice(), &refs, &mut proj);
+                if to_main.send((v, proj)).is_err() {
+                    return;
+                }
+            }
+        });
+        let mut basis: Vec<Arc<Vec<f64>>> = Vec::new();
+        for (u, &c) in live.iter().enumerate() {
+            if u + 1 < live.len() {
+                to_helper
+                    .send((u + 1, basis.clone()))
+                    .expect("the look-ahead thread runs until the last column");
+            }
+            let (mut v, mut proj) = if u == 0 {
+                (column(c), Vec::new())
+            } else {
+                done.recv()
+                    .expect("the look-ahead thread answers every column")
+            };
+            let refs: Vec<&[f64]> = basis.iter().map(|b| b.as_slice()).collect();
+            let from = proj.len();
+            first_pass_rest(v.as_mut_slice(), &refs, from, &mut proj);
+            second_pass(v.as_mut_slice(), &refs, &mut proj);
+            let (step, b) = decide(v, proj, m, refs.len(), tolerance);
+            decided.push((c, step));
+            basis.extend(b.map(Arc::new));
+        }
+        drop(to_helper);
+    });
+    // Back in priority order, the zero columns in their places.
+    let mut decided = decided.into_iter();
+    priority
+        .iter()
+        .map(|&c| {
+            if is_zero(norms, c) {
+                (c, Step::Zero)
+            } else {
+                decided.next().expect("one decision per live column")
+            }
+        })
+        .collect()
+}
+
+/// The rest of a first pass begun over `basis[..from]`: over `basis[from..]`, recorded after.
+fn first_pass_rest(v: &mut [f64], basis: &[&[f64]], from: usize, proj: &mut Vec<f64>) {
+    first_pass(v, &basis[from..], proj);
+}
+
+/// `b . v` as nalgebra's `dot` sums it: eight running sums over the rows in steps of eight,
+/// combined as `((0 + (s0 + s4)) + (s1 + s5)) + ...`, then the rows left over one by one.
+fn dot8(b: &[f64], v: &[f64]) -> f64 {
+    let main = v.len() - v.len() % 8;
+    let mut acc = [0.0f64; 8];
+    for (vc, bc) in v[..main].chunks_exact(8).zip(b.chunks_exact(8)) {
+        for l in 0..8 {
+            acc[l] += bc[l] * vc[l];
+        }
+    }
+    combine8(&acc, &b[main..], &v[main..])
+}
+
+/// The end of nalgebra's `dot`: the eight running sums combined, then the `tail` products.
+#[inline(always)]
+fn combine8(acc: &[f64; 8], b: &[f64], v: &[f64]) -> f64 {
+    let mut res = 0.0;
+    res += acc[0] + acc[4];
+    res += acc[1] + acc[5];
+    res += acc[2] + acc[6];
+    res += acc[3] + acc[7];
+    for (x, y) in b.iter().zip(v) {
+        res += x * y;
+    }
+    res
+}
+
+/// `v <- a b + v` (nalgebra's `v.axpy(a, b, 1.0)`: each `a b_r` rounded, then the sum), then
+/// `next . v` summed as [`dot8`]; 0 when `next` is empty.
+fn axpy_dot(v: &mut [f64], a: f64, b: &[f64], next: &[f64]) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor supports AVX2, checked just above.
+        return unsafe { axpy_dot_avx2(v, a, b, next) };
+    }
+    axpy_dot_impl(v, a, b, next)
+}
+
+/// [`axpy_dot`] compiled for AVX2 (the caller checks the processor has it): separate
+/// multiplies and adds, so the same bytes as without it.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn axpy_dot_avx2(v: &mut [f64], a: f64, b: &[f64], next: &[f64]) -> f64 {
+    axpy_dot_impl(v, a, b, next)
+}
+
+/// The loop of [`axpy_dot`].
+#[inline(always)]
+fn axpy_dot_impl(v: &mut [f64], a: f64, b: &[f64], next: &[f64]) -> f64 {
+    let m = v.len();
+    let main = m - m % 8;
+    let mut acc = [0.0f64; 8];
+    let (vm, vt) = v.split_at_mut(main);
+    for (y, x) in vt.iter_mut().zip(&b[main..]) {
+        *y += a * x;
+    }
+    if next.is_empty() {
+        for (vc, bc) in vm.chunks_exact_mut(8).zip(b.chunks_exact(8)) {
+            for l in 0..8 {
+                vc[l] += a * bc[l];
+            }
+        }
+        return 0.0;
+    }
+    for ((vc, bc), nc) in vm
+        .chunks_exact_mut(8)
+        .zip(b.chunks_exact(8))
+        .zip(next.chunks_exact(8))
+    {
+        for l in 0..8 {
+            vc[l] += a * bc[l];
+        }
+        for l in 0..8 {
+            acc[l] += nc[l] * vc[l];
+        }
+    }
+    combine8(&acc, &next[main..], vt)
 }
 
 /// Above this many columns (models with map terms) singular values are computed from the Gram
@@ -342,4 +608,97 @@ pub fn rank_problem(
 ) -> Rank {
     let (jac, names, order, _) = sampled_jacobian(problem, x, params);
     rank(&jac, &names, &order, tolerance)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The Gram-Schmidt loop [`orthogonalise`] replaces, on nalgebra's `dot` and `axpy`.
+    fn orthogonalise_reference(
+        jac: &DMatrix<f64>,
+        norms: &[f64],
+        priority: &[usize],
+        tolerance: f64,
+    ) -> Vec<(usize, Step)> {
+        let m = jac.nrows();
+        let max_norm = norms.iter().cloned().fold(0.0, f64::max);
+        let mut basis: Vec<DVector<f64>> = Vec::new();
+        let mut steps = Vec::new();
+        for &c in priority {
+            if norms[c] <= 1e-12 * max_norm.max(1e-300) || norms[c] == 0.0 {
+                steps.push((c, Step::Zero));
+                continue;
+            }
+            let mut v: DVector<f64> = jac.column(c) / norms[c];
+            let mut proj = vec![0.0; basis.len()];
+            for _ in 0..2 {
+                for (b, p) in basis.iter().zip(proj.iter_mut()) {
+                    let d = b.dot(&v);
+                    v.axpy(-d, b, 1.0);
+                    *p += d;
+                }
+            }
+            let res = v.norm();
+            if res > tolerance && m > basis.len() {
+                basis.push(v / res);
+                proj.push(res);
+                steps.push((c, Step::Kept(proj)));
+            } else {
+                steps.push((c, Step::Dependent(proj)));
+            }
+        }
+        steps
+    }
+
+    fn bits(steps: &[(usize, Step)]) -> Vec<(usize, u8, Vec<u64>)> {
+        steps
+            .iter()
+            .map(|(c, s)| match s {
+                Step::Zero => (*c, 0, vec![]),
+                Step::Kept(r) => (*c, 1, r.iter().map(|v| v.to_bits()).collect()),
+                Step::Dependent(r) => (*c, 2, r.iter().map(|v| v.to_bits()).collect()),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_fused_gram_schmidt_is_the_same_bytes_as_dot_then_axpy() {
+        let mut state = 5u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        // Row counts around multiples of eight; dependent, zero, tiny and sparse columns.
+        for rows in [1, 3, 7, 8, 9, 16, 23, 64, 101] {
+            let cols = 13;
+            let mut jac = DMatrix::from_fn(rows, cols, |_, _| next());
+            for i in 0..rows {
+                jac[(i, 3)] = 2.0 * jac[(i, 0)] - jac[(i, 1)]; // dependent
+                jac[(i, 5)] = 0.0; // no effect
+                jac[(i, 7)] = jac[(i, 2)] + 1e-9 * jac[(i, 4)]; // nearly dependent
+                if i % 3 != 0 {
+                    jac[(i, 9)] = 0.0; // sparse
+                }
+                jac[(i, 11)] *= 1e-13; // tiny against the largest
+            }
+            let norms = column_norms(&jac);
+            let priority: Vec<usize> = (0..cols).rev().collect();
+            for order in [priority, (0..cols).collect()] {
+                for tol in [DEFAULT_TOLERANCE, 1e-12] {
+                    let theirs = bits(&orthogonalise_reference(&jac, &norms, &order, tol));
+                    let one = orthogonalise_on_one(&jac, &norms, &order, tol);
+                    assert_eq!(bits(&one), theirs, "{rows} rows, tolerance {tol}");
+                    let two = orthogonalise_ahead(&jac, &norms, &order, tol);
+                    assert_eq!(
+                        bits(&two),
+                        theirs,
+                        "{rows} rows, tolerance {tol}, two threads"
+                    );
+                }
+            }
+        }
+    }
 }

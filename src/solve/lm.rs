@@ -26,6 +26,7 @@
 //! first solved on an evenly spaced sample of [`LmOptions::warm_start_blocks`] measurements and
 //! then finished on all of them (typically two passes over the full data).
 
+use super::cholesky::cholesky;
 use super::solver::{Solution, Stop};
 use super::{normal_equations, sample_blocks, BlockSink, Normal, Problem};
 use crate::error::{Error, Result};
@@ -230,7 +231,7 @@ fn solve_direct(problem: &dyn Problem, x0: &[f64], opts: &LmOptions, mu0: f64) -
         }
         // Predicted-decrease test: no step can lower the quadratic model of the sum of squares
         // by more than g^T A^-1 g (the Gauss-Newton step's decrease).
-        if let Some(c) = a.clone().cholesky() {
+        if let Some(c) = cholesky(a.clone()) {
             let pred_gn = g.dot(&c.solve(&g));
             if pred_gn >= 0.0 && pred_gn <= 0.5 * opts.ftol * cur.ssr {
                 return Ok(finish(x, Stop::Cost, iterations, cur));
@@ -256,7 +257,7 @@ fn solve_direct(problem: &dyn Problem, x0: &[f64], opts: &LmOptions, mu0: f64) -
             for i in 0..k {
                 m[(i, i)] += mu * mdiag[i];
             }
-            let h = match m.cholesky() {
+            let h = match cholesky(m) {
                 Some(c) => c.solve(&(-&g)),
                 None => {
                     mu *= 10.0;
@@ -317,7 +318,7 @@ fn solve_direct(problem: &dyn Problem, x0: &[f64], opts: &LmOptions, mu0: f64) -
 pub fn inverse_normal(n: &Normal) -> Option<DMatrix<f64>> {
     let d = column_scales(n);
     let (a, _) = scaled(n, &d);
-    let inv = a.cholesky()?.inverse();
+    let inv = cholesky(a)?.inverse();
     let k = d.len();
     Some(DMatrix::from_fn(k, k, |i, j| inv[(i, j)] / (d[i] * d[j])))
 }

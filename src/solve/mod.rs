@@ -11,6 +11,7 @@
 //! implements [`Problem`] for its measurement kinds and `identify` runs the pipeline.
 
 pub mod abc;
+pub mod cholesky;
 pub mod de;
 pub mod gsa;
 pub mod identifiability;

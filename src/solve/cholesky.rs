@@ -1,0 +1,219 @@
+//! The Cholesky factorisation `A = L L^T` of the normal equations Levenberg-Marquardt solves,
+//! blocked for the cache: the same factor to the bit as nalgebra's `Matrix::cholesky`.
+//!
+//! nalgebra's factorisation is left-looking, column by column (Golub and Van Loan, "Matrix
+//! Computations", 4th ed., algorithm 4.2.1, gaxpy Cholesky): column `j` receives
+//! `a_ij <- a_ij + (-l_jk) l_ik` for `k = 0, 1, ..., j - 1` in that order (each a rounded product
+//! then a rounded sum), then `l_jj = sqrt(a_jj)` and `l_ij = a_ij / l_jj`. Every entry's value
+//! is fixed by that sequence of operations alone, so any schedule that gives each entry the same
+//! updates in the same order of `k` gives the same bytes. [`cholesky`] takes the columns in
+//! panels of [`PANEL`]: first the updates of the whole panel from the columns before it, four
+//! rows by four columns at a time with the sixteen running values in registers while `k` runs
+//! (the product and the sum stay separate instructions, no fused multiply-add), then the columns
+//! of the panel one after the other exactly as nalgebra does. On a 459-parameter model this is
+//! several times faster than the column-by-column loop, which reads every column before `j`
+//! once per column.
+
+use nalgebra::{Cholesky, DMatrix, Dyn};
+
+/// Columns per panel of [`cholesky`].
+const PANEL: usize = 32;
+
+/// The Cholesky factor of the symmetric positive definite `m` (its lower triangle is read),
+/// `None` when a pivot is zero, negative or not a number: nalgebra's `m.cholesky()` to the bit
+/// (the module documentation), the strictly upper triangle left as it was given.
+pub fn cholesky(mut m: DMatrix<f64>) -> Option<Cholesky<f64, Dyn>> {
+    assert!(m.is_square(), "the matrix to factorise must be square");
+    let n = m.nrows();
+    let s = m.as_mut_slice();
+    for j0 in (0..n).step_by(PANEL) {
+        let j1 = (j0 + PANEL).min(n);
+        update_panel(s, n, j0, j1);
+        for j in j0..j1 {
+            for k in j0..j {
+                let f = -s[k * n + j];
+                let (head, tail) = s.split_at_mut(j * n);
+                let col_k = &head[k * n + j..k * n + n];
+                for (y, x) in tail[j..n].iter_mut().zip(col_k) {
+                    *y += f * x;
+                }
+            }
+            let diag = s[j * n + j];
+            if diag.is_nan() || diag <= 0.0 {
+                return None;
+            }
+            let denom = diag.sqrt();
+            s[j * n + j] = denom;
+            for y in &mut s[j * n + j + 1..j * n + n] {
+                *y /= denom;
+            }
+        }
+    }
+    Some(Cholesky::pack_dirty(m))
+}
+
+/// The updates of the columns `j0..j1` (rows `j` and below) from the columns `0..j0`, in the
+/// order of those columns (column-major `s`, `n x n`).
+fn update_panel(s: &mut [f64], n: usize, j0: usize, j1: usize) {
+    if j0 == 0 {
+        return;
+    }
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor supports AVX2, checked just above.
+        unsafe { update_panel_avx2(s, n, j0, j1) };
+        return;
+    }
+    update_panel_loops(s, n, j0, j1);
+}
+
+/// [`update_panel`] compiled for AVX2 (the caller checks the processor has it): separate
+/// multiplies and adds, so the same bytes as without it.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn update_panel_avx2(s: &mut [f64], n: usize, j0: usize, j1: usize) {
+    update_panel_loops(s, n, j0, j1);
+}
+
+/// The loops of [`update_panel`]: four columns and four rows at a time below the panel's
+/// diagonal block, entry by entry inside it (only rows `i >= j` of column `j` are updated).
+#[inline(always)]
+fn update_panel_loops(s: &mut [f64], n: usize, j0: usize, j1: usize) {
+    let (done, rest) = s.split_at_mut(j0 * n);
+    let mut j = j0;
+    while j < j1 {
+        let w = (j1 - j).min(4);
+        if w == 4 {
+            // Rows of the diagonal block of these four columns, entry by entry.
+            for jj in 0..4 {
+                let col = (j + jj - j0) * n;
+                for i in j + jj..(j + 4).min(n) {
+                    let mut v = rest[col + i];
+                    for k in 0..j0 {
+                        v += -done[k * n + j + jj] * done[k * n + i];
+                    }
+                    rest[col + i] = v;
+                }
+            }
+            let mut i = j + 4;
+            while i + 4 <= n {
+                let mut acc = [[0.0f64; 4]; 4];
+                for (jj, a) in acc.iter_mut().enumerate() {
+                    let col = (j + jj - j0) * n;
+                    a.copy_from_slice(&rest[col + i..col + i + 4]);
+                }
+                for k in 0..j0 {
+                    let ck = &done[k * n..(k + 1) * n];
+                    let x: [f64; 4] = ck[i..i + 4].try_into().expect("four rows");
+                    let f: [f64; 4] = ck[j..j + 4].try_into().expect("four columns");
+                    for jj in 0..4 {
+                        let fj = -f[jj];
+                        for ii in 0..4 {
+                            acc[jj][ii] += fj * x[ii];
+                        }
+                    }
+                }
+                for (jj, a) in acc.iter().enumerate() {
+                    let col = (j + jj - j0) * n;
+                    rest[col + i..col + i + 4].copy_from_slice(a);
+                }
+                i += 4;
+            }
+            for jj in 0..4 {
+                let col = (j + jj - j0) * n;
+                for i in i..n {
+                    let mut v = rest[col + i];
+                    for k in 0..j0 {
+                        v += -done[k * n + j + jj] * done[k * n + i];
+                    }
+                    rest[col + i] = v;
+                }
+            }
+        } else {
+            for jj in 0..w {
+                let col = (j + jj - j0) * n;
+                for i in j + jj..n {
+                    let mut v = rest[col + i];
+                    for k in 0..j0 {
+                        v += -done[k * n + j + jj] * done[k * n + i];
+                    }
+                    rest[col + i] = v;
+                }
+            }
+        }
+        j += w;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bits(m: &DMatrix<f64>) -> Vec<u64> {
+        m.iter().map(|v| v.to_bits()).collect()
+    }
+
+    /// A symmetric positive definite matrix `B^T B + shift I` of size `n` with entries spread
+    /// over many magnitudes (as column-scaled normal equations are not), from `seed`.
+    fn spd(n: usize, seed: u64, shift: f64) -> DMatrix<f64> {
+        let mut state = seed;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let u = (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            u * 10f64.powi((state % 7) as i32 - 3)
+        };
+        let b = DMatrix::from_fn(n + 3, n, |_, _| next());
+        let mut a = b.tr_mul(&b);
+        for i in 0..n {
+            a[(i, i)] += shift;
+        }
+        // A strictly upper triangle that is not the mirror: it must be left alone.
+        for j in 0..n {
+            for i in 0..j {
+                a[(i, j)] = next();
+            }
+        }
+        a
+    }
+
+    #[test]
+    fn the_same_factor_as_nalgebra_to_the_bit() {
+        for n in [0, 1, 2, 3, 4, 5, 7, 8, 31, 32, 33, 36, 37, 64, 67, 100, 131] {
+            for seed in 0..3 {
+                let a = spd(n, seed * 1000 + n as u64, 1e-3);
+                let ours = cholesky(a.clone()).expect("positive definite");
+                let theirs = a.clone().cholesky().expect("positive definite");
+                assert_eq!(bits(ours.l_dirty()), bits(theirs.l_dirty()), "n = {n}");
+                let b = DMatrix::from_fn(n, 1, |i, _| i as f64 - 1.5);
+                assert_eq!(bits(&ours.solve(&b)), bits(&theirs.solve(&b)), "n = {n}");
+            }
+        }
+    }
+
+    #[test]
+    fn refuses_what_nalgebra_refuses() {
+        for n in [1, 5, 40, 70] {
+            // Indefinite: a negative pivot, late in the matrix (past the first panels).
+            let mut a = spd(n, 7, 0.0);
+            let k = n - 1;
+            a[(k, k)] = -1.0;
+            assert!(a.clone().cholesky().is_none());
+            assert!(cholesky(a).is_none(), "n = {n}");
+            // Singular: a zero column and row.
+            let mut z = spd(n, 9, 0.0);
+            for i in 0..n {
+                z[(i, k)] = 0.0;
+                z[(k, i)] = 0.0;
+            }
+            assert!(z.clone().cholesky().is_none());
+            assert!(cholesky(z).is_none(), "n = {n}");
+            // Not a number.
+            let mut q = spd(n, 11, 1.0);
+            q[(n / 2, n / 2)] = f64::NAN;
+            assert!(q.clone().cholesky().is_none());
+            assert!(cholesky(q).is_none(), "n = {n}");
+        }
+    }
+}
