@@ -81,13 +81,10 @@ impl ToolMeasurements for Points {
         let r = f.p - self.p[i];
         out.copy_from_slice(&[r.x, r.y, r.z]);
     }
-    fn jacobian(tw: &[Twist], _: f64, jac: &mut [f64]) {
-        let n = tw.len();
-        for (k, t) in tw.iter().enumerate() {
-            jac[k] = t.lin.x;
-            jac[n + k] = t.lin.y;
-            jac[2 * n + k] = t.lin.z;
-        }
+    fn jacobian_column(t: &Twist, k: usize, n: usize, _: f64, jac: &mut [f64]) {
+        jac[k] = t.lin.x;
+        jac[n + k] = t.lin.y;
+        jac[2 * n + k] = t.lin.z;
     }
 }
 
