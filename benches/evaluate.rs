@@ -31,7 +31,8 @@ fn data(robot: &Robot, n: usize) -> Measured {
         })
         .collect();
     Measured {
-        q,
+        dof: robot.dof(),
+        q: q.concat(),
         p,
         r: None,
         payload: Vec::new(),
@@ -81,7 +82,7 @@ fn main() {
         let chain = robot.chain();
         let (_, fk) = common::median(samples, || {
             let mut acc = 0.0;
-            for q in &d.q {
+            for q in d.rows() {
                 acc += chain.fk(q).p.x;
             }
             std::hint::black_box(acc);

@@ -166,13 +166,14 @@ fn check_plausible(
     plausibility::check_range(table, nominal, reach)?;
     let sample = plausibility::sample_of(
         table,
-        data.q.iter().map(|q| q.as_slice()).collect(),
+        data.rows().collect(),
         data.p.clone(),
         data.r.is_some(),
     );
     plausibility::check_units(nominal, &sample, format, &table.source, fixed)?;
     let chain = nominal.chain();
-    let model: Vec<_> = data.q.iter().map(|q| chain.fk(q).p).collect();
+    // Every row's forward kinematics on all cores, in row order (the same points on any number).
+    let model: Vec<_> = evaluate::in_order(data.len(), |i| chain.fk(data.joints(i)).p);
     plausibility::check_scale(&model, &data.p, nominal.units, &table.source)
 }
 
@@ -207,7 +208,7 @@ pub fn run(a: EvaluateArgs) -> Result<()> {
     };
     let format = a.format.format()?;
     let input = Input::from_arg(&a.log);
-    let (table, kind) = read_log(&input, &nominal, &format)?;
+    let (mut table, kind) = read_log(&input, &nominal, &format)?;
     let mut iso = None;
     let eval = match kind {
         MeasureKind::Points | MeasureKind::Poses => {
@@ -218,12 +219,17 @@ pub fn run(a: EvaluateArgs) -> Result<()> {
                     table.source
                 )));
             }
-            let mut data = Measured::from_table(&table, kind, &nominal)?;
+            let mut data = Measured::from_table(&mut table, kind, &nominal)?;
             check_plausible(&table, &data, &nominal, &format, a.keep_base)?;
+            // The numbers are in `data` now: free the table's copy (a million rows of a pose log
+            // are about 100 MB); its source, lines and `cycle` column are still read below.
+            table.numeric = Default::default();
             split(&a, calibrated.as_ref(), &mut data.meta)?;
             for robot in std::iter::once(&nominal).chain(calibrated.as_ref()) {
                 let kin = crate::model::record::kinematics(robot);
-                for w in crate::model::record::range_warnings(robot, &kin, &data.q, &table.source) {
+                for w in
+                    crate::model::record::range_warnings(robot, &kin, data.rows(), &table.source)
+                {
                     crate::io::diag::warn(&w);
                 }
             }

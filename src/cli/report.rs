@@ -123,7 +123,7 @@ pub fn run(a: ReportArgs) -> Result<()> {
     let base = calibrated.base_frame().inverse();
     let mut logs = Vec::new();
     for log in &a.logs {
-        let (table, kind) = read_log(&Input::from_arg(log), &nominal, &format)?;
+        let (mut table, kind) = read_log(&Input::from_arg(log), &nominal, &format)?;
         if kind == MeasureKind::Planes {
             return Err(Error::Usage(format!(
                 "{}: `kincal report` takes point and pose logs; evaluate touch logs with \
@@ -131,7 +131,7 @@ pub fn run(a: ReportArgs) -> Result<()> {
                 table.source
             )));
         }
-        let data = Measured::from_table(&table, kind, &nominal)?;
+        let data = Measured::from_table(&mut table, kind, &nominal)?;
         let models = [
             ModelSpec {
                 label: "nominal",

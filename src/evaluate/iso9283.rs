@@ -233,7 +233,7 @@ fn command_frames(model: &ModelSpec, errs: &PointErrors, data: &Measured) -> Vec
         (Placement::Register, Some(r)) => r.frame,
         _ => Frame::identity(),
     };
-    data.q.iter().map(|q| t.compose(&chain.fk(q))).collect()
+    data.rows().map(|q| t.compose(&chain.fk(q))).collect()
 }
 
 /// Orientation angles `a, b, c` of the attained rows of a pose, each unwrapped to within pi of

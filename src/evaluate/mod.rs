@@ -19,7 +19,7 @@ pub mod touches;
 use crate::error::{Error, Location, Result};
 use crate::io::{csvlog::joint_names, read_table, Input, LogFormat, Table, TableSpec};
 use crate::kinematics::{register, rotation_vector, Frame};
-use crate::measure::logs::{check_joints, points_from_table, poses_from_table, LogMeta, Split};
+use crate::measure::logs::{check_joints, points_taking_text, poses_taking_text, LogMeta, Split};
 use crate::measure::MeasureKind;
 use crate::robot::Robot;
 use crate::units::Units;
@@ -327,8 +327,10 @@ impl PointErrors {
 /// Measured data of a point or pose log, internal units.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Measured {
-    /// Joints, `dof` per row.
-    pub q: Vec<Vec<f64>>,
+    /// Joints per row.
+    pub dof: usize,
+    /// Joints, `dof` per row, row after row (one allocation for every row).
+    pub q: Vec<f64>,
     /// Measured positions.
     pub p: Vec<Vector3<f64>>,
     /// Measured orientations (pose logs).
@@ -340,14 +342,32 @@ pub struct Measured {
 }
 
 impl Measured {
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.p.len()
+    }
+    /// True when there are no rows.
+    pub fn is_empty(&self) -> bool {
+        self.p.is_empty()
+    }
+    /// The joints of row `i`.
+    pub fn joints(&self, i: usize) -> &[f64] {
+        &self.q[i * self.dof..(i + 1) * self.dof]
+    }
+    /// The joints of every row, in row order.
+    pub fn rows(&self) -> std::slice::ChunksExact<'_, f64> {
+        self.q.chunks_exact(self.dof.max(1))
+    }
     /// The measurements of a table read by [`read_log`] (kind points or poses), converted with the
-    /// nominal robot's units.
-    pub fn from_table(table: &Table, kind: MeasureKind, robot: &Robot) -> Result<Measured> {
+    /// nominal robot's units. The `id`, `region` and `campaign` columns move into the metadata
+    /// (they are gone from `table`) instead of being copied.
+    pub fn from_table(table: &mut Table, kind: MeasureKind, robot: &Robot) -> Result<Measured> {
         match kind {
             MeasureKind::Points => {
-                let (pts, meta) = points_from_table(table, robot)?;
+                let (pts, meta) = points_taking_text(table, robot)?;
                 Ok(Measured {
-                    q: (0..pts.len()).map(|i| pts.joints(i).to_vec()).collect(),
+                    dof: pts.dof,
+                    q: pts.q,
                     p: pts.p,
                     r: None,
                     payload: pts.payload,
@@ -355,9 +375,10 @@ impl Measured {
                 })
             }
             MeasureKind::Poses => {
-                let (ps, meta) = poses_from_table(table, robot)?;
+                let (ps, meta) = poses_taking_text(table, robot)?;
                 Ok(Measured {
-                    q: (0..ps.len()).map(|i| ps.joints(i).to_vec()).collect(),
+                    dof: ps.dof,
+                    q: ps.q,
                     p: ps.p,
                     r: Some(ps.r),
                     payload: ps.payload,
@@ -379,8 +400,8 @@ impl Measured {
 /// calibration" of Table 8, done by "minimising the total inaccuracy ... in the least square sense".
 pub fn point_errors(model: &ModelSpec, data: &Measured, fit: &FitRows) -> Result<PointErrors> {
     let kin = crate::model::record::kinematics(model.robot);
-    let frames: Vec<Frame> = in_order(data.q.len(), |i| {
-        kin.fk_with(&data.q[i], data.payload.get(i).and_then(Option::as_ref))
+    let frames: Vec<Frame> = in_order(data.len(), |i| {
+        kin.fk_with(data.joints(i), data.payload.get(i).and_then(Option::as_ref))
     });
     let registration = match model.base {
         Placement::AsGiven => None,
@@ -431,7 +452,7 @@ const PARALLEL_ROWS: usize = 8192;
 /// `(0..n).map(f).collect()`, computed in contiguous pieces on all cores ([`crate::solve::threads`])
 /// written in place in row order: each element is computed exactly as on one thread, so the
 /// result is the same on any number of cores, and no second copy of the rows is held.
-fn in_order<T: Send + Clone>(n: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+pub(crate) fn in_order<T: Send + Clone>(n: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
     let threads = crate::solve::threads();
     if threads < 2 || n < PARALLEL_ROWS {
         return (0..n).map(f).collect();
@@ -607,7 +628,8 @@ mod tests {
             .collect();
         let r = qs.iter().map(|q| world.r * chain.fk(q).r).collect();
         let data = Measured {
-            q: qs,
+            dof: 2,
+            q: qs.concat(),
             p,
             r: Some(r),
             payload: Vec::new(),
@@ -639,7 +661,8 @@ mod tests {
         assert!((raw.angle.unwrap()[0] - expect).abs() < 1e-12);
         // Collinear data cannot be registered.
         let line = Measured {
-            q: vec![vec![0.0, 0.0]; 3],
+            dof: 2,
+            q: vec![0.0; 6],
             p: vec![Vector3::zeros(); 3],
             r: None,
             payload: Vec::new(),

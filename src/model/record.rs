@@ -432,18 +432,18 @@ pub fn kinematics(robot: &Robot) -> Kinematics {
 /// Warnings for configurations outside the joint ranges the maps of `kin` were fitted on, where
 /// the maps fall back to zero: one line per joint naming the range and how many of the `q`
 /// (internal units) lie outside it, with the first such row (1-based, in `source`).
-pub fn range_warnings(
+pub fn range_warnings<Q: AsRef<[f64]>>(
     robot: &Robot,
     kin: &Kinematics,
-    q: &[Vec<f64>],
+    q: impl IntoIterator<Item = Q>,
     source: &str,
 ) -> Vec<String> {
     let Some(model) = &kin.model else {
         return Vec::new();
     };
     let mut count: BTreeMap<usize, (usize, usize, [f64; 2])> = BTreeMap::new();
-    for (i, qi) in q.iter().enumerate() {
-        for (j, r) in model.outside(qi) {
+    for (i, qi) in q.into_iter().enumerate() {
+        for (j, r) in model.outside(qi.as_ref()) {
             count.entry(j).or_insert((0, i, r)).0 += 1;
         }
     }
