@@ -5,9 +5,8 @@ use super::logargs::LogArgs;
 use crate::error::{Error, Result};
 use crate::identify::pipeline::{self, BaseMode, Config};
 use crate::identify::report::Status;
-use crate::identify::touches::{identify_planes, PlanesConfig};
 use crate::io::{Input, Output, OutputTarget};
-use crate::measure::logs::{points_taking_text, poses_taking_text, read_log_table_with, LogMeta};
+use crate::measure::logs::{measurements_taking_text, read_log_table_with, LogMeta};
 use crate::measure::planes::{read_touches_with, Planes};
 use crate::measure::plausibility;
 use crate::measure::{MeasureKind, Measurements};
@@ -588,8 +587,11 @@ pub fn run(a: IdentifyArgs) -> Result<()> {
         }
         let planes = Planes::from_file(pf, robot.units)?;
         let touches = read_touches_with(&input, &robot, &planes, &format)?;
-        let pcfg = PlanesConfig::from_config(&cfg);
-        let outcome = identify_planes(&robot, &set, &planes, &touches, &pcfg)?;
+        let input = pipeline::Input::Touches {
+            planes: &planes,
+            touches: &touches,
+        };
+        let outcome = pipeline::run(&robot, &set, input, &cfg)?;
         return write_outcome(&a, outcome);
     }
     let (data, meta) = read_logs(&a, &robot, &format, cfg.base == BaseMode::Fixed)?;
@@ -614,7 +616,11 @@ pub fn run(a: IdentifyArgs) -> Result<()> {
         }
         Some(data.subset(&test))
     };
-    let outcome = crate::identify::campaigns::identify(&robot, &set, &data, &meta, &cfg)?;
+    let input = pipeline::Input::Log {
+        data: &data,
+        meta: &meta,
+    };
+    let outcome = pipeline::run(&robot, &set, input, &cfg)?;
     if let Some(w) = crate::model::compliance::unused_warning(
         data.has_payload(),
         outcome.model.as_ref(),
@@ -688,8 +694,8 @@ fn read_measurements(
     fixed_base: bool,
 ) -> Result<(Measurements, LogMeta)> {
     let (mut table, kind) = read_log_table_with(input, robot, format)?;
-    let as_poses = match a.measure {
-        Some(MeasureArg::Points) => false,
+    let read_as = match a.measure {
+        Some(MeasureArg::Points) => MeasureKind::Points,
         Some(MeasureArg::Poses) => {
             if kind != MeasureKind::Poses {
                 return Err(Error::input(
@@ -697,18 +703,12 @@ fn read_measurements(
                     "--measure poses needs columns rx, ry, rz besides x, y, z",
                 ));
             }
-            true
+            MeasureKind::Poses
         }
-        None => kind == MeasureKind::Poses,
+        None => kind,
     };
     // The text columns move into the metadata (only numbers and lines are read below).
-    let (data, meta) = if as_poses {
-        let (p, m) = poses_taking_text(&mut table, robot)?;
-        (Measurements::Poses(p), m)
-    } else {
-        let (p, m) = points_taking_text(&mut table, robot)?;
-        (Measurements::Points(p), m)
-    };
+    let (data, meta) = measurements_taking_text(&mut table, robot, read_as)?;
     let reach = robot.reach();
     plausibility::check_range(&table, robot, reach)?;
     // check_units reads the evenly spaced sample_blocks(n, SAMPLE_ROWS) rows only: hand it
@@ -721,7 +721,7 @@ fn read_measurements(
     let sample = plausibility::Sample {
         joints: idx.iter().map(|&i| data.joints(i)).collect(),
         points: idx.iter().map(|&i| data.position(i)).collect(),
-        rot: match (&rot, as_poses) {
+        rot: match (&rot, data.has_orientation()) {
             (Some(r), true) => Some([&r[0][..], &r[1][..], &r[2][..]]),
             _ => None,
         },
