@@ -22,6 +22,20 @@ pub struct Payload {
 /// weighs; a larger value is a unit or column mistake.
 pub const MAX_MASS: f64 = 1e5;
 
+/// Whether `mass` (kg) is a mass kincal accepts, from 0 to [`MAX_MASS`]: the one rule of a log
+/// row's payload ([`RowCheck`]) and of the robot file's `[model.payload]` and link masses.
+pub fn mass_within(mass: f64) -> bool {
+    (0.0..=MAX_MASS).contains(&mass)
+}
+
+/// Whether a centre of mass `centre` (mm, in its link's or the tool's frame) lies within
+/// `MAX_REACHES` reaches of a robot of reach `reach` (mm): the one rule of a log row's payload
+/// centre and of the robot file's `com` entries, both compared in millimetres.
+pub fn centre_within(centre: &Vector3<f64>, reach: f64) -> bool {
+    let n = centre.norm();
+    !n.is_nan() && n <= crate::measure::plausibility::MAX_REACHES * reach.max(1.0)
+}
+
 /// The payload columns a log may have: the mass, then the centre.
 pub const PAYLOAD_COLUMNS: [&str; 4] = ["payload", "payload_x", "payload_y", "payload_z"];
 
@@ -95,7 +109,7 @@ pub fn check_header(has: impl Fn(&str) -> bool, header: Location) -> Result<bool
 pub struct RowCheck {
     units: crate::units::Units,
     default_centre: [f64; 3],
-    bound: f64,
+    reach: f64,
 }
 
 impl RowCheck {
@@ -109,7 +123,7 @@ impl RowCheck {
                 .as_ref()
                 .and_then(|m| m.payload)
                 .map_or([0.0; 3], |(_, c)| c),
-            bound: crate::measure::plausibility::MAX_REACHES * robot.reach().max(1.0),
+            reach: robot.reach(),
         }
     }
 
@@ -121,7 +135,7 @@ impl RowCheck {
         centre: Option<[f64; 3]>,
         at: impl Fn(&str) -> Location,
     ) -> Result<Payload> {
-        if !(0.0..=MAX_MASS).contains(&mass) {
+        if !mass_within(mass) {
             return Err(Error::input(
                 at("payload"),
                 format!(
@@ -133,7 +147,7 @@ impl RowCheck {
         let c = centre.unwrap_or(self.default_centre);
         let u = self.units;
         let centre = Vector3::new(u.len_in(c[0]), u.len_in(c[1]), u.len_in(c[2]));
-        if centre.norm().is_nan() || centre.norm() > self.bound {
+        if !centre_within(&centre, self.reach) {
             return Err(Error::input(
                 at("payload_x"),
                 format!(

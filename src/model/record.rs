@@ -92,9 +92,10 @@ fn mass_of(
     mass: &Spanned<f64>,
     com: &Option<Spanned<Vec<f64>>>,
     reach: f64,
+    units: crate::units::Units,
 ) -> Result<(f64, [f64; 3])> {
     let m = *mass.get_ref();
-    if !(0.0..=super::compliance::MAX_MASS).contains(&m) {
+    if !crate::measure::payload::mass_within(m) {
         return Err(at(
             path,
             text,
@@ -109,10 +110,14 @@ fn mass_of(
     let c = match com {
         Some(c) => {
             let v = c.get_ref();
-            let bound = crate::measure::plausibility::MAX_REACHES * reach.max(1.0);
+            // The robot file's length unit, compared in mm as a log row's centre is.
+            let in_mm = |k: usize| units.len_in(v[k]);
             if v.len() != 3
                 || !v.iter().all(|x| x.is_finite())
-                || nalgebra::Vector3::new(v[0], v[1], v[2]).norm() > bound
+                || !crate::measure::payload::centre_within(
+                    &nalgebra::Vector3::new(in_mm(0), in_mm(1), in_mm(2)),
+                    reach,
+                )
             {
                 return Err(at(
                     path,
@@ -150,7 +155,7 @@ pub fn read(robot: &Robot, text: &str, path: &str) -> Result<Option<ModelRecord>
     for (i, j) in raw.joint.iter().enumerate() {
         let what = format!("joint {}", i + 1);
         masses.push(match (&j.mass, &j.com) {
-            (Some(m), c) => Some(mass_of(path, text, &what, m, c, reach)?),
+            (Some(m), c) => Some(mass_of(path, text, &what, m, c, reach, robot.units)?),
             (None, Some(c)) => {
                 return Err(at(
                     path,
@@ -180,6 +185,7 @@ pub fn read(robot: &Robot, text: &str, path: &str) -> Result<Option<ModelRecord>
             &p.mass,
             &p.com,
             reach,
+            robot.units,
         )?),
         None => None,
     };
