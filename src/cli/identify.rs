@@ -6,7 +6,7 @@ use crate::error::{Error, Result};
 use crate::identify::pipeline::{self, BaseMode, Config};
 use crate::identify::report::Status;
 use crate::io::{Input, Output, OutputTarget};
-use crate::measure::logs::{measurements_taking_text, read_log_table_with, LogMeta};
+use crate::measure::logs::{measurements_consuming, read_log_table_with, LogMeta};
 use crate::measure::planes::{read_touches_with, Planes};
 use crate::measure::plausibility;
 use crate::measure::{MeasureKind, Measurements};
@@ -707,17 +707,20 @@ fn read_measurements(
         }
         None => kind,
     };
-    // The text columns move into the metadata (only numbers and lines are read below).
-    let (data, meta) = measurements_taking_text(&mut table, robot, read_as)?;
+    // The table is consumed: its text columns move into the metadata and each numeric column
+    // is freed once converted. The range check and the orientation sample of check_units (the
+    // evenly spaced sample_blocks(n, SAMPLE_ROWS) rows, the same rows, so the same verdict)
+    // read the table before that.
     let reach = robot.reach();
-    plausibility::check_range(&table, robot, reach)?;
-    // check_units reads the evenly spaced sample_blocks(n, SAMPLE_ROWS) rows only: hand it
-    // just those (the same rows, so the same verdict) instead of a reference to every row.
+    let (data, meta, rot) = measurements_consuming(&mut table, robot, read_as, |table| {
+        plausibility::check_range(table, robot, reach)?;
+        let idx = crate::solve::sample_blocks(table.len(), plausibility::SAMPLE_ROWS);
+        Ok(["rx", "ry", "rz"]
+            .iter()
+            .map(|c| table.get(c).map(|v| idx.iter().map(|&i| v[i]).collect()))
+            .collect::<Option<Vec<Vec<f64>>>>())
+    })?;
     let idx = crate::solve::sample_blocks(data.len(), plausibility::SAMPLE_ROWS);
-    let rot: Option<Vec<Vec<f64>>> = ["rx", "ry", "rz"]
-        .iter()
-        .map(|c| table.get(c).map(|v| idx.iter().map(|&i| v[i]).collect()))
-        .collect();
     let sample = plausibility::Sample {
         joints: idx.iter().map(|&i| data.joints(i)).collect(),
         points: idx.iter().map(|&i| data.position(i)).collect(),

@@ -275,24 +275,79 @@ pub fn points_taking_text(table: &mut Table, robot: &Robot) -> Result<(Points, L
     Ok((pts, meta))
 }
 
-/// The measurements of a table read as `kind` ([`points_taking_text`] or
-/// [`poses_taking_text`]; touches are read by [`super::planes::read_touches_with`], so any other
-/// kind reads points), the text columns moved into the [`LogMeta`].
-pub fn measurements_taking_text(
+/// The measurements of a table read as `kind` (points, or poses for [`MeasureKind::Poses`];
+/// touches are read by [`super::planes::read_touches_with`], so any other kind reads points),
+/// consuming the table: the text columns move into the [`LogMeta`] and each numeric column a
+/// measurement needs is taken out of `table` and freed as soon as it is converted, so a million
+/// rows are never held both as columns and as measurements. `check` sees the whole table after
+/// the payload and `set` columns are read and before any column is taken (the same order of
+/// errors as [`points_from_table`] followed by a check of the table); what it returns is
+/// handed back. The values are those of [`points_taking_text`] / [`poses_taking_text`], bit for
+/// bit (the same conversions, one column at a time). Any numeric column left (the orientations
+/// of a pose log read as points) is dropped too.
+pub fn measurements_consuming<T>(
     table: &mut Table,
     robot: &Robot,
     kind: MeasureKind,
-) -> Result<(super::Measurements, LogMeta)> {
-    Ok(match kind {
-        MeasureKind::Poses => {
-            let (p, m) = poses_taking_text(table, robot)?;
-            (super::Measurements::Poses(p), m)
+    check: impl FnOnce(&Table) -> Result<T>,
+) -> Result<(super::Measurements, LogMeta, T)> {
+    let moved = take_plain_text(table);
+    let payload = super::payload::payload_column(table, robot)?;
+    let mut meta = meta(table)?;
+    give_plain_text(&mut meta, moved);
+    let checked = check(table)?;
+    let n = table.len();
+    let u = robot.units;
+    let mut take = |name: &str| -> Vec<f64> {
+        let v = table
+            .numeric
+            .remove(name)
+            .unwrap_or_else(|| panic!("column {name} not read"));
+        assert_eq!(v.len(), n, "column {name} has {} of {n} rows", v.len());
+        v
+    };
+    // Orientations first (the largest), then positions, then joints: each column is dropped
+    // at the end of its loop.
+    let r = (kind == MeasureKind::Poses).then(|| {
+        let mut r = vec![nalgebra::Matrix3::zeros(); n];
+        let (rx, ry, rz) = (take("rx"), take("ry"), take("rz"));
+        for (i, m) in r.iter_mut().enumerate() {
+            *m = rpy_matrix([u.ang_in(rx[i]), u.ang_in(ry[i]), u.ang_in(rz[i])]);
         }
-        _ => {
-            let (p, m) = points_taking_text(table, robot)?;
-            (super::Measurements::Points(p), m)
+        r
+    });
+    let mut p = vec![Vector3::zeros(); n];
+    for k in 0..3 {
+        let c = take(["x", "y", "z"][k]);
+        for (pi, &v) in p.iter_mut().zip(&c) {
+            pi[k] = u.len_in(v);
         }
-    })
+    }
+    let dof = robot.dof();
+    let mut q = vec![0.0; n * dof];
+    for (k, (name, quantity)) in joint_names(dof)
+        .iter()
+        .zip(robot.joint_quantities())
+        .enumerate()
+    {
+        let c = take(name);
+        for (i, &v) in c.iter().enumerate() {
+            q[i * dof + k] = u.to_internal(quantity, v);
+        }
+    }
+    // Columns not converted (orientations of a pose log read as points) go too.
+    table.numeric.clear();
+    let data = match r {
+        Some(r) => super::Measurements::Poses(Poses {
+            dof,
+            q,
+            p,
+            r,
+            payload,
+        }),
+        None => super::Measurements::Points(Points { dof, q, p, payload }),
+    };
+    Ok((data, meta, checked))
 }
 
 /// [`poses_from_table`], moving the text columns as [`points_taking_text`] does.
@@ -456,5 +511,68 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("no rows"));
+    }
+}
+
+/// [`measurements_consuming`] against the copying conversion.
+#[cfg(test)]
+mod consuming {
+    use super::*;
+
+    fn ur5() -> Robot {
+        Robot::from_file(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/robots/ur5.toml"
+        )))
+        .unwrap()
+    }
+
+    fn table(robot: &Robot, text: &str) -> Table {
+        let mut s = spec(robot, false);
+        s.optional.extend(["rx", "ry", "rz"].map(String::from));
+        crate::io::csvlog::parse_table(text, "t.csv", &s).unwrap()
+    }
+
+    const LOG: &str = "id,set,q1,q2,q3,q4,q5,q6,x,y,z,rx,ry,rz,region\n\
+        a,train,10,-20.5,30,40,50,60,100.25,-200,300,1,2,3,r1\n\
+        b,test,-11,22,-33.125,44,-55,66,-101,201.5,-301,-4,5,-6,r2\n\
+        c,Train,0.5,1,2,3,4,5,1e2,2e-3,3,7,8,9,r1\n";
+
+    /// The consuming conversion gives the values, metadata and errors of the copying one, bit
+    /// for bit, sees the whole table in its check, and leaves no numeric column behind.
+    #[test]
+    fn consuming_matches_the_copying_conversion() {
+        let robot = ur5();
+        for kind in [MeasureKind::Poses, MeasureKind::Points] {
+            let mut t = table(&robot, LOG);
+            let mut copy = t.clone();
+            let (want, want_meta) = match kind {
+                MeasureKind::Poses => {
+                    let (p, m) = poses_taking_text(&mut copy, &robot).unwrap();
+                    (super::super::Measurements::Poses(p), m)
+                }
+                _ => {
+                    let (p, m) = points_taking_text(&mut copy, &robot).unwrap();
+                    (super::super::Measurements::Points(p), m)
+                }
+            };
+            let (got, meta, seen) =
+                measurements_consuming(&mut t, &robot, kind, |t| Ok(t.numeric.len())).unwrap();
+            assert_eq!(seen, 12, "the check sees every numeric column");
+            assert_eq!(got, want);
+            assert_eq!(meta, want_meta);
+            assert_eq!(meta.ids.as_ref().unwrap()[1], "b");
+            assert!(t.numeric.is_empty() && t.text.get("id").is_none());
+        }
+        let bad = LOG.replace("b,test", "b,tset");
+        let want = points_taking_text(&mut table(&robot, &bad), &robot).unwrap_err();
+        let got = measurements_consuming(
+            &mut table(&robot, &bad),
+            &robot,
+            MeasureKind::Points,
+            |_| Ok(()),
+        )
+        .unwrap_err();
+        assert_eq!(got.to_string(), want.to_string());
     }
 }
