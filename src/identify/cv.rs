@@ -147,6 +147,18 @@ impl ModelFitter<'_> {
         set
     }
 
+    /// The parameters this model frees on `train` before the identifiability analysis holds any
+    /// (the chain's of `set` and the terms' coefficients built on `train`, after
+    /// [`ModelFitter::keep`] and [`ModelFitter::exclude`]).
+    pub(crate) fn free_parameters(&self, train: &Measurements) -> Result<usize> {
+        let mut set = self.geometric_set();
+        if let Some(spec) = self.terms.as_ref().filter(|t| !t.is_geometric()) {
+            set.params
+                .extend(ErrorModel::for_data(self.robot, spec, train)?.params());
+        }
+        Ok(self.kept(set).len())
+    }
+
     /// Which parameters the whole of `train` identifies: the identifiability analysis of
     /// [`ModelFitter::fit_chain`] (and `pipeline::fit`) on the same placed robot and parameter set,
     /// without the solve and the outlier search that follow it. A ladder rung needs only this on

@@ -67,8 +67,11 @@ fn residuals_and_joint_jacobians(
 /// while it explains more than `2 (ln(rows) + ln(candidates))` residual variances: the BIC price
 /// of two coefficients (Schwarz 1978) plus the price of having searched `candidates` pairs (for
 /// noise alone the best of them explains about `2 ln(candidates)`), for orders 1 to `max_order`,
-/// at most `max_pairs` pairs. Returns the
-/// orders per joint (0-based), ascending.
+/// at most `max_pairs` pairs. When the best pair falls short of that price, the best pair whose
+/// order is twice or half an order already picked on the same joint (a gear's meshing error and
+/// its second harmonic, the `{N, 2N}` of issue 18) is taken if it explains more than the same
+/// price with `candidates` the number of such pairs: a two-tier search whose second tier tests
+/// few, physically expected orders. Returns the orders per joint (0-based), ascending.
 pub fn search_harmonics(
     residual: &[nalgebra::Vector3<f64>],
     joint_jac: &[Vec<nalgebra::Vector3<f64>>],
@@ -91,6 +94,11 @@ pub fn search_harmonics(
         let ssr: f64 = r.iter().map(|v| v.norm_squared()).sum();
         let sigma2 = ssr / rows;
         let mut best: Option<(f64, usize, u32, f64, f64)> = None;
+        // The best pair among the orders twice or half an order already picked on the same
+        // joint (a gear's meshing error comes with its second harmonic), and how many such
+        // pairs there are.
+        let mut best_family: Option<(f64, usize, u32, f64, f64)> = None;
+        let mut family = 0usize;
         for j in (0..dof).filter(|&j| revolute[j]) {
             // Sums over points for every order: a.a, a.b, b.b, a.r, b.r with a = J sin, b = J cos.
             let mut saa = vec![0.0; ko + 1];
@@ -133,15 +141,28 @@ pub fn search_harmonics(
                 if best.map_or(true, |b| gain > b.0) {
                     best = Some((gain, j, k as u32, ca, cb));
                 }
+                let k32 = k as u32;
+                if picked[j].iter().any(|&p| p == 2 * k32 || k32 == 2 * p) {
+                    family += 1;
+                    if best_family.map_or(true, |b| gain > b.0) {
+                        best_family = Some((gain, j, k32, ca, cb));
+                    }
+                }
             }
         }
-        let Some((gain, j, k, ca, cb)) = best else {
+        let Some(top) = best else {
             break;
         };
         let candidates = (revolute.iter().filter(|&&r| r).count() * ko).max(1) as f64;
-        if gain.is_nan() || gain <= 2.0 * (rows.ln() + candidates.ln()) * sigma2 {
-            break;
-        }
+        let passes = |g: f64, n: f64| !g.is_nan() && g > 2.0 * (rows.ln() + n.ln()) * sigma2;
+        let (_, j, k, ca, cb) = if passes(top.0, candidates) {
+            top
+        } else {
+            match best_family.filter(|b| passes(b.0, family.max(1) as f64)) {
+                Some(b) => b,
+                None => break,
+            }
+        };
         picked[j].push(k);
         for i in 0..m {
             let (s, c) = (k as f64 * joints[i][j]).sin_cos();
@@ -221,6 +242,10 @@ pub struct Rung {
     pub parameters: usize,
     /// Its cross-validation.
     pub cv: CvReport,
+    /// Why the rung's terms are not carried up the ladder and the rung is not chosen, when they
+    /// are not (a `+tilt` rung whose gain over `+compliance` is within one standard error).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub set_aside: Option<String>,
 }
 
 /// The `ladder` section of the identify report.
@@ -243,6 +268,19 @@ pub struct LadderReport {
     pub note: Option<String>,
     /// Ridge strength on the map coefficients (`--ridge-maps`).
     pub ridge: f64,
+    /// Rungs not fitted, with the reason (more parameters than the training split or a
+    /// cross-validation fold can carry, or a fold that failed).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub skipped: Vec<Skipped>,
+}
+
+/// A rung of the ladder that was not fitted.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Skipped {
+    /// The model, as `--model` spells it.
+    pub model: String,
+    /// Why.
+    pub reason: String,
 }
 
 /// The one-standard-error rule on a ladder ordered simplest first: the first rung whose error is
@@ -290,7 +328,7 @@ pub fn choose(rungs: &[Rung]) -> (usize, cv::Scheme, Option<String>) {
             .all(|(e, g)| e.is_finite() && *e <= *g)
     };
     let eligible: Vec<usize> = (0..rungs.len())
-        .filter(|&i| i == 0 || no_worse(&rungs[i]))
+        .filter(|&i| i == 0 || (rungs[i].set_aside.is_none() && no_worse(&rungs[i])))
         .collect();
     let errors: Vec<(f64, f64)> = eligible.iter().map(|&i| judged(&rungs[i])).collect();
     let chosen = eligible[one_standard_error(&errors)];
@@ -307,10 +345,12 @@ pub fn choose(rungs: &[Rung]) -> (usize, cv::Scheme, Option<String>) {
     let better_somewhere = |i: usize| estimates(&rungs[i]).iter().zip(&geo).any(|(e, g)| *e < *g);
     // Rungs better than geometric on one estimate and worse on another.
     let set_aside: Vec<&str> = (1..rungs.len())
-        .filter(|&i| !eligible.contains(&i) && better_somewhere(i))
+        .filter(|&i| rungs[i].set_aside.is_none() && !eligible.contains(&i) && better_somewhere(i))
         .map(|i| rungs[i].model.as_str())
         .collect();
-    let note = if chosen == 0 && (1..rungs.len()).any(better_somewhere) {
+    let note = if chosen == 0
+        && (1..rungs.len()).any(|i| rungs[i].set_aside.is_none() && better_somewhere(i))
+    {
         Some(if set_aside.is_empty() {
             format!("geometric kept: the richer rungs' {what} gain is within one standard error of geometric's error")
         } else {
@@ -346,6 +386,9 @@ impl std::fmt::Debug for ProgressFn {
 
 /// The folds of the ladder (K-fold, then leave-campaign-out) and the rows of each fold.
 type Planned = (Vec<cv::Folds>, Vec<Vec<Vec<usize>>>);
+
+/// A fitted fold: its `(rung, scheme, fold)` and result.
+type Done = ((usize, usize, usize), cv::FoldResult);
 
 /// Closes a [`FoldPool`] when dropped.
 struct ClosePool<'p, 'a>(&'p FoldPool<'a>);
@@ -425,8 +468,53 @@ impl<'a> FoldPool<'a> {
             s = self.ready.wait(s).unwrap_or_else(|e| e.into_inner());
         }
     }
+    /// The largest waiting fold, without waiting; `None` when none is waiting.
+    fn try_next(&self) -> Option<FoldTask<'a>> {
+        let mut s = self.lock();
+        let best = s
+            .tasks
+            .iter()
+            .enumerate()
+            .max_by_key(|(_, t)| (t.size, std::cmp::Reverse((t.rung, t.scheme, t.fold))))
+            .map(|(i, _)| i)?;
+        Some(s.tasks.swap_remove(best))
+    }
     fn done(&self, key: (usize, usize, usize), r: Result<cv::FoldResult>) {
         self.lock().results.push((key, r));
+        self.ready.notify_all();
+    }
+    /// Fit waiting folds on this thread (with `run`) until the `count` folds of the rungs below
+    /// `rungs` are done, then the results of those rungs (in rung, scheme and fold order), or
+    /// `None` when one of them failed (the ladder reports that error at its end).
+    fn wait_for(
+        &self,
+        rungs: usize,
+        count: usize,
+        run: &dyn Fn(FoldTask<'a>),
+    ) -> Option<Vec<Done>> {
+        loop {
+            {
+                let s = self.lock();
+                let got = s.results.iter().filter(|r| r.0 .0 < rungs).count();
+                if got >= count {
+                    let mut out = Vec::with_capacity(count);
+                    for (key, r) in s.results.iter().filter(|r| r.0 .0 < rungs) {
+                        out.push((*key, r.as_ref().ok()?.clone()));
+                    }
+                    out.sort_by_key(|r| r.0);
+                    return Some(out);
+                }
+                let waiting = s.tasks.iter().any(|t| t.rung < rungs);
+                if !waiting {
+                    // Every fold of those rungs is being fitted on another thread.
+                    drop(self.ready.wait(s).unwrap_or_else(|e| e.into_inner()));
+                    continue;
+                }
+            }
+            if let Some(t) = self.try_next() {
+                run(t);
+            }
+        }
     }
     /// No more folds will come.
     fn close(&self) {
@@ -439,6 +527,46 @@ impl<'a> FoldPool<'a> {
             .unwrap_or_else(|e| e.into_inner())
             .results
     }
+}
+
+/// A rung's report from its folds' results (`(rung, scheme, fold)` keys, in that order): one
+/// estimate per scheme of `folds` (K-fold, then leave-campaign-out).
+fn scored_rung(
+    f: &ModelFitter,
+    parameters: usize,
+    results: &[Done],
+    folds: &[cv::Folds],
+    robot: &Robot,
+) -> Result<Rung> {
+    let mut estimates = Vec::with_capacity(folds.len());
+    for (scheme, fo) in folds.iter().enumerate() {
+        let got: Vec<cv::FoldResult> = results
+            .iter()
+            .filter(|x| x.0 .1 == scheme)
+            .map(|x| x.1.clone())
+            .collect();
+        if got.len() != fo.labels.len() {
+            return Err(crate::error::Error::Failed(
+                "a cross-validation fold of the model ladder was not fitted".into(),
+            ));
+        }
+        estimates.push(cv::assemble(f, fo, got, robot));
+    }
+    let mut estimates = estimates.into_iter();
+    let Some(k_fold) = estimates.next() else {
+        return Err(crate::error::Error::Failed(
+            "the model ladder planned no folds".into(),
+        ));
+    };
+    Ok(Rung {
+        model: f.name(),
+        parameters,
+        cv: CvReport {
+            k_fold,
+            leave_campaign_out: estimates.next(),
+        },
+        set_aside: None,
+    })
 }
 
 /// Climb the ladder on the training measurements with `k` folds: the report and the chosen spec.
@@ -478,7 +606,7 @@ pub fn climb<'a>(
             0
         }
     });
-    let most = 3 + SPLINE_SPACINGS_DEG.len();
+    let most = 4 + SPLINE_SPACINGS_DEG.len();
     let done = AtomicUsize::new(0);
     let total = AtomicUsize::new(most * (1 + per_rung));
     let tell = |what: &str| {
@@ -499,11 +627,8 @@ pub fn climb<'a>(
     // identifies) join a pool that the other cores work through meanwhile, and this thread too
     // once the last rung is analysed. Each fold's result depends only on its rung and rows, and
     // they are gathered in rung and fold order, so the report is the same on any number of cores.
-    let work = || {
-        while let Some(t) = pool.next() {
-            let Some((folds, members)) = planned.get() else {
-                break;
-            };
+    let run = |t: FoldTask<'a>| {
+        if let Some((folds, members)) = planned.get() {
             let f = &folds[t.scheme];
             let what = format!(
                 "{} {} of {}: {}",
@@ -529,7 +654,14 @@ pub fn climb<'a>(
             tell(&what);
         }
     };
+    let work = || {
+        while let Some(t) = pool.next() {
+            run(t);
+        }
+    };
     type Rungs<'f> = Vec<(ModelSpec, Arc<ModelFitter<'f>>, usize)>;
+    let mut set_aside_tilt: Option<String> = None;
+    let skipped: Mutex<Vec<Skipped>> = Mutex::new(Vec::new());
     let chain = std::thread::scope(|scope| {
         let work = &work;
         for _ in 1..crate::solve::threads() {
@@ -540,9 +672,23 @@ pub fn climb<'a>(
         let chain = (|| -> Result<Rungs<'a>> {
             let mut rungs: Rungs<'a> = Vec::new();
             let mut held: Vec<String> = Vec::new();
-            let mut add_rung = |spec: ModelSpec, rungs: &mut Rungs<'a>| -> Result<()> {
+            // A richer rung the training split cannot carry (more free parameters than its
+            // equations, or more identified ones than a fold's) is skipped with the reason:
+            // returns whether the rung was added.
+            let mut add_rung = |spec: ModelSpec, rungs: &mut Rungs<'a>| -> Result<bool> {
                 let mut f = fitter(&spec);
                 f.exclude = held.clone();
+                let equations = train.len() * train.rows_per_measurement();
+                if !rungs.is_empty() {
+                    let free = f.free_parameters(train)?;
+                    if free > equations {
+                        skipped.lock().unwrap_or_else(|e| e.into_inner()).push(Skipped {
+                            model: f.name(),
+                            reason: format!("{free} free parameters for the {equations} equations of {} training measurements", train.len()),
+                        });
+                        return Ok(false);
+                    }
+                }
                 tell(&format!("identifiability: {}", f.name()));
                 let whole = f.analyse(train, meta)?;
                 done.fetch_add(1, Ordering::Relaxed);
@@ -556,6 +702,23 @@ pub fn climb<'a>(
                         .cloned(),
                 );
                 let parameters = whole.identified.len();
+                if let (false, Some((_, members))) = (rungs.is_empty(), planned.get()) {
+                    // The fewest measurements a fold is fitted on.
+                    let fewest = members
+                        .iter()
+                        .flatten()
+                        .map(|m| train.len() - m.len())
+                        .min()
+                        .unwrap_or(train.len());
+                    let rows = fewest * train.rows_per_measurement();
+                    if parameters > rows {
+                        skipped.lock().unwrap_or_else(|e| e.into_inner()).push(Skipped {
+                            model: f.name(),
+                            reason: format!("{parameters} identified parameters for the {rows} equations of the smallest cross-validation fold ({fewest} measurements)"),
+                        });
+                        return Ok(false);
+                    }
+                }
                 f.keep = Some(whole.identified);
                 let f = Arc::new(f);
                 if planned.get().is_none() {
@@ -574,19 +737,64 @@ pub fn climb<'a>(
                     }
                 }
                 rungs.push((spec, f, parameters));
-                Ok(())
+                Ok(true)
             };
             add_rung(ModelSpec::geometric(), &mut rungs)?;
             let compliance = ModelSpec {
                 terms: vec![TermSpec::Compliance { joints: None }],
             };
-            add_rung(compliance.clone(), &mut rungs)?;
+            if !add_rung(compliance.clone(), &mut rungs)? {
+                // Every richer rung carries compliance.
+                return Ok(rungs);
+            }
+            // Link tilts on every joint, carried up the ladder only when their cross-validated
+            // gain over compliance passes the one-standard-error rule: that needs the folds of
+            // the first three rungs, which this thread helps fit.
+            let mut tilt = compliance.clone();
+            tilt.terms.push(TermSpec::Tilt { joints: None });
+            let per_rung_folds = planned
+                .get()
+                .map_or(0, |(f, _)| f.iter().map(|f| f.labels.len()).sum::<usize>());
+            let tilt_added = add_rung(tilt.clone(), &mut rungs)?;
+            let tilt_kept = tilt_added
+                && match pool.wait_for(3, 3 * per_rung_folds, &run) {
+                    Some(results) => {
+                        let scored: Vec<Rung> = rungs
+                            .iter()
+                            .enumerate()
+                            .map(|(r, (_, f, parameters))| {
+                                let got: Vec<_> =
+                                    results.iter().filter(|x| x.0 .0 == r).cloned().collect();
+                                scored_rung(
+                                    f.as_ref(),
+                                    *parameters,
+                                    &got,
+                                    planned.get().map_or(&[][..], |(f, _)| f.as_slice()),
+                                    robot,
+                                )
+                            })
+                            .collect::<Result<_>>()?;
+                        choose(&scored).0 == 2
+                    }
+                    None => false,
+                };
+            let base = if tilt_kept {
+                tilt.clone()
+            } else {
+                if tilt_added {
+                    set_aside_tilt = Some(
+                    "+tilt: its gain over +compliance is not beyond one standard error (or it is worse than geometric on a held-out estimate); the rungs above build on +compliance".to_string(),
+                );
+                }
+                compliance.clone()
+            };
             // Harmonic orders from the residual of the compliance rung on the whole training
-            // split: the rung's fit of what it identifies.
+            // split (the rung's fit of what it identifies), with or without the tilts: the maps
+            // model joint errors, which the tilts' residual hides no less than compliance's.
             let fitted = rungs[1].1.fit_chain(train, meta)?;
             let (res, jj) = residuals_and_joint_jacobians(&fitted, train);
             let orders = search_harmonics(&res, &jj, &joints, &revolute, MAX_ORDER, MAX_HARMONICS);
-            let mut with_harmonics = compliance.clone();
+            let mut with_harmonics = base.clone();
             for (j, o) in orders.iter().enumerate() {
                 if !o.is_empty() {
                     with_harmonics.terms.push(TermSpec::Harmonics {
@@ -595,7 +803,7 @@ pub fn climb<'a>(
                     });
                 }
             }
-            if with_harmonics != compliance {
+            if with_harmonics != base {
                 add_rung(with_harmonics.clone(), &mut rungs)?;
             }
             // Joints that gain from a spline, on the same residual (the harmonics model the
@@ -616,7 +824,10 @@ pub fn climb<'a>(
                         spacing: (robot.units.ang_out(s.to_radians()) * 1e9).round() / 1e9,
                         joints: Some(gain.clone()),
                     });
-                    add_rung(spec, &mut rungs)?;
+                    if !add_rung(spec, &mut rungs)? {
+                        // The finer spacings have more coefficients still.
+                        break;
+                    }
                 }
             }
             Ok(rungs)
@@ -630,63 +841,46 @@ pub fn climb<'a>(
     });
     let n = done.load(Ordering::Relaxed);
     progress(n, n, "");
-    // The first error in the order the ladder used to meet them climbing one rung at a time
-    // (a rung's analysis, then its folds): a fold of a rung analysed before the failing step,
-    // else that step's own.
+    // An error of a geometric fold is the ladder's; a richer rung with a fold that fails is
+    // skipped with the first such error of its folds as the reason.
     let mut results = pool.into_results();
     results.sort_by_key(|r| r.0);
     let mut by_task = Vec::with_capacity(results.len());
-    let mut first_fold_error = None;
+    let mut failed: Vec<(usize, String)> = Vec::new();
     for (key, r) in results {
         match r {
             Ok(v) => by_task.push((key, v)),
+            Err(e) if key.0 == 0 => return Err(e),
             Err(e) => {
-                first_fold_error.get_or_insert(e);
+                if failed.last().map_or(true, |f| f.0 != key.0) {
+                    failed.push((key.0, e.to_string()));
+                }
             }
         }
     }
-    if let Some(e) = first_fold_error {
-        return Err(e);
-    }
     let rungs = chain?;
+    let mut skipped = skipped.into_inner().unwrap_or_else(|e| e.into_inner());
     let Some((folds, _)) = planned.get() else {
         return Err(crate::error::Error::Failed(
             "the model ladder planned no folds".into(),
         ));
     };
-    let mut by_task = by_task.into_iter().peekable();
+    let folds = folds.as_slice();
     let mut out: Vec<(ModelSpec, Rung)> = Vec::with_capacity(rungs.len());
     for (r, (spec, f, parameters)) in rungs.into_iter().enumerate() {
-        let mut estimates = Vec::new();
-        for (scheme, fo) in folds.iter().enumerate() {
-            let mut got = Vec::new();
-            while let Some(((_, _, _), v)) = by_task.next_if(|t| t.0 .0 == r && t.0 .1 == scheme) {
-                got.push(v);
-            }
-            if got.len() != fo.labels.len() {
-                return Err(crate::error::Error::Failed(
-                    "a cross-validation fold of the model ladder was not fitted".into(),
-                ));
-            }
-            estimates.push(cv::assemble(f.as_ref(), fo, got, robot));
-        }
-        let mut estimates = estimates.into_iter();
-        let Some(k_fold) = estimates.next() else {
-            return Err(crate::error::Error::Failed(
-                "the model ladder planned no folds".into(),
-            ));
-        };
-        out.push((
-            spec,
-            Rung {
+        if let Some((_, e)) = failed.iter().find(|x| x.0 == r) {
+            skipped.push(Skipped {
                 model: f.name(),
-                parameters,
-                cv: CvReport {
-                    k_fold,
-                    leave_campaign_out: estimates.next(),
-                },
-            },
-        ));
+                reason: format!("a cross-validation fold failed: {e}"),
+            });
+            continue;
+        }
+        let got: Vec<_> = by_task.iter().filter(|x| x.0 .0 == r).cloned().collect();
+        let mut rung = scored_rung(f.as_ref(), parameters, &got, folds, robot)?;
+        if r == 2 {
+            rung.set_aside = set_aside_tilt.clone();
+        }
+        out.push((spec, rung));
     }
     let rungs = out;
     let scored: Vec<Rung> = rungs.iter().map(|r| r.1.clone()).collect();
@@ -703,6 +897,7 @@ pub fn climb<'a>(
         judged_on,
         note,
         ridge: cfg.ridge_maps,
+        skipped,
         rungs: rungs.into_iter().map(|r| r.1).collect(),
     };
     Ok((report, spec))
@@ -743,6 +938,12 @@ pub fn summary_lines(r: &LadderReport, robot: &Robot) -> String {
     ));
     if let Some(n) = &r.note {
         s.push_str(&format!("  {n}\n"));
+    }
+    for g in r.rungs.iter().filter_map(|g| g.set_aside.as_ref()) {
+        s.push_str(&format!("  not carried up the ladder: {g}\n"));
+    }
+    for k in &r.skipped {
+        s.push_str(&format!("  skipped {}: {}\n", k.model, k.reason));
     }
     s
 }
@@ -798,6 +999,7 @@ mod tests {
         Rung {
             model: model.into(),
             parameters: 1,
+            set_aside: None,
             cv: CvReport {
                 k_fold: estimate(cv::Scheme::KFold, k_fold),
                 leave_campaign_out: campaigns.map(|c| estimate(cv::Scheme::LeaveCampaignOut, c)),
