@@ -6,10 +6,17 @@
 //! The rungs, each adding to the one before:
 //! 1. `geometric`: the chain's parameters.
 //! 2. `+compliance`: gravity-torque joint compliance on every joint ([`crate::model`]).
-//! 3. `+harmonics`: joint-angle harmonics of the orders a greedy search of the residual of rung 2
+//! 3. `+tilt`: link tilts on every joint ([`crate::model`]). Its terms are carried up to the
+//!    rungs above only when the one-standard-error rule on rungs 1-3 chooses it (the ladder waits
+//!    for their folds); otherwise the rung is reported with `set_aside` and not chosen.
+//! 4. `+harmonics`: joint-angle harmonics of the orders a greedy search of the residual of rung 2
 //!    finds ([`search_harmonics`]: orders 1 to [`MAX_ORDER`] on every revolute joint).
-//! 4. `+spline:S` for S = 10, 5, 3, 2 deg: cubic B-spline joint-error maps on the joints whose
+//! 5. `+spline:S` for S = 10, 5, 3, 2 deg: cubic B-spline joint-error maps on the joints whose
 //!    rung-2 residual gains from a 10 deg spline ([`gaining_joints`]).
+//!
+//! A richer rung the training split cannot carry (more free parameters than equations, more
+//! identified parameters than the smallest fold's equations, or a fold that fails) is skipped
+//! with the reason (`LadderReport::skipped`); geometric is always fitted.
 //!
 //! Map coefficients (harmonics, splines) carry the ridge prior of `--ridge-maps`
 //! ([`crate::model::ridge_weight`]). The order search
