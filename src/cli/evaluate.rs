@@ -176,6 +176,38 @@ fn check_plausible(
     plausibility::check_scale(&model, &data.p, nominal.units, &table.source)
 }
 
+/// The models a point or pose log is evaluated with, the same for `kincal evaluate` and
+/// `kincal report`: the nominal robot, its base registered unless `keep_base`, and the
+/// calibrated one, its base as calibrated unless `refit_base`.
+pub(super) fn log_models<'a>(
+    nominal: &'a Robot,
+    calibrated: Option<&'a Robot>,
+    keep_base: bool,
+    refit_base: bool,
+) -> Vec<ModelSpec<'a>> {
+    let mut models = vec![ModelSpec {
+        label: "nominal",
+        robot: nominal,
+        base: if keep_base {
+            Placement::AsGiven
+        } else {
+            Placement::Register
+        },
+    }];
+    if let Some(c) = calibrated {
+        models.push(ModelSpec {
+            label: "calibrated",
+            robot: c,
+            base: if refit_base {
+                Placement::Register
+            } else {
+                Placement::AsGiven
+            },
+        });
+    }
+    models
+}
+
 const GATE_FLAGS: [&str; 2] = ["--fail-above", "--fail-above-max"];
 
 pub fn run(a: EvaluateArgs) -> Result<()> {
@@ -236,26 +268,7 @@ pub fn run(a: EvaluateArgs) -> Result<()> {
             ) {
                 crate::io::diag::warn(&w);
             }
-            let mut models = vec![ModelSpec {
-                label: "nominal",
-                robot: &nominal,
-                base: if a.keep_base {
-                    Placement::AsGiven
-                } else {
-                    Placement::Register
-                },
-            }];
-            if let Some(c) = &calibrated {
-                models.push(ModelSpec {
-                    label: "calibrated",
-                    robot: c,
-                    base: if a.refit_base {
-                        Placement::Register
-                    } else {
-                        Placement::AsGiven
-                    },
-                });
-            }
+            let models = log_models(&nominal, calibrated.as_ref(), a.keep_base, a.refit_base);
             let r = evaluate::evaluate_points(&nominal, &models, &data, &table.source)?;
             if a.iso9283 {
                 iso = Some(evaluate::iso9283::analyse(

@@ -2,7 +2,7 @@
 
 use super::logargs::LogArgs;
 use crate::error::{Error, Result};
-use crate::evaluate::{self, check_calibrated, read_log, Measured, ModelSpec, Placement};
+use crate::evaluate::{self, check_calibrated, read_log, Measured};
 use crate::io::{Input, Output, OutputTarget};
 use crate::measure::MeasureKind;
 use crate::report::{self, identification, Document, LogSection};
@@ -132,26 +132,8 @@ pub fn run(a: ReportArgs) -> Result<()> {
             )));
         }
         let data = Measured::from_table(&table, kind, &nominal)?;
-        let models = [
-            ModelSpec {
-                label: "nominal",
-                robot: &nominal,
-                base: if a.keep_base {
-                    Placement::AsGiven
-                } else {
-                    Placement::Register
-                },
-            },
-            ModelSpec {
-                label: "calibrated",
-                robot: &calibrated,
-                base: if a.refit_base {
-                    Placement::Register
-                } else {
-                    Placement::AsGiven
-                },
-            },
-        ];
+        let models =
+            super::evaluate::log_models(&nominal, Some(&calibrated), a.keep_base, a.refit_base);
         let r = evaluate::evaluate_points(&nominal, &models, &data, &table.source)?;
         let iso = if repeats_poses(&table, &data) {
             Some(evaluate::iso9283::analyse(
