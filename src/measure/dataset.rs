@@ -222,6 +222,14 @@ impl Measurements {
             Measurements::Poses(_) => Poses::jacobian(tw, weight, jac),
         }
     }
+    /// Column `k` of those rows (`n` columns) from the tool twist `t` of one free parameter
+    /// ([`ToolMeasurements::jacobian_column`]), for a Jacobian that is set column by column.
+    pub fn jacobian_column(&self, t: &Twist, k: usize, n: usize, weight: f64, jac: &mut [f64]) {
+        match self {
+            Measurements::Points(_) => Points::jacobian_column(t, k, n, weight, jac),
+            Measurements::Poses(_) => Poses::jacobian_column(t, k, n, weight, jac),
+        }
+    }
     /// The largest residual coordinate to expect ([`ToolMeasurements::magnitude`]).
     pub fn magnitude(&self, weight: f64) -> f64 {
         match self {

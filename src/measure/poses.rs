@@ -86,13 +86,10 @@ impl ToolMeasurements for Poses {
         let dr = rotation_vector(&(f.r * self.r[i].transpose())) * w;
         out.copy_from_slice(&[dp.x, dp.y, dp.z, dr.x, dr.y, dr.z]);
     }
-    fn jacobian(tw: &[Twist], w: f64, jac: &mut [f64]) {
-        let n = tw.len();
-        for (k, t) in tw.iter().enumerate() {
-            for a in 0..3 {
-                jac[a * n + k] = t.lin[a];
-                jac[(3 + a) * n + k] = t.ang[a] * w;
-            }
+    fn jacobian_column(t: &Twist, k: usize, n: usize, w: f64, jac: &mut [f64]) {
+        for a in 0..3 {
+            jac[a * n + k] = t.lin[a];
+            jac[(3 + a) * n + k] = t.ang[a] * w;
         }
     }
 }

@@ -25,9 +25,17 @@ pub trait ToolMeasurements: Sync {
     /// `out` (`ROWS` values); `weight` is the orientation weight (mm per rad) where the kind has
     /// orientation rows.
     fn residual(&self, i: usize, f: &Frame, weight: f64, out: &mut [f64]);
+    /// Column `k` of the Jacobian of the residual (row-major `ROWS x n`) from the tool twist `t`
+    /// of that free parameter; the other columns are not touched.
+    fn jacobian_column(t: &Twist, k: usize, n: usize, weight: f64, jac: &mut [f64]);
     /// The Jacobian of the residual, row-major `ROWS x tw.len()`, from the tool twist of every
-    /// free element.
-    fn jacobian(tw: &[Twist], weight: f64, jac: &mut [f64]);
+    /// free element: [`Self::jacobian_column`] for each.
+    fn jacobian(tw: &[Twist], weight: f64, jac: &mut [f64]) {
+        let n = tw.len();
+        for (k, t) in tw.iter().enumerate() {
+            Self::jacobian_column(t, k, n, weight, jac);
+        }
+    }
     /// The largest residual coordinate magnitude to expect ([`Problem::magnitude`]) with the
     /// orientation weight `weight`.
     fn magnitude(&self, weight: f64) -> f64;
