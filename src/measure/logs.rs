@@ -562,7 +562,7 @@ mod consuming {
             assert_eq!(got, want);
             assert_eq!(meta, want_meta);
             assert_eq!(meta.ids.as_ref().unwrap()[1], "b");
-            assert!(t.numeric.is_empty() && t.text.get("id").is_none());
+            assert!(t.numeric.is_empty() && !t.text.contains_key("id"));
         }
         let bad = LOG.replace("b,test", "b,tset");
         let want = points_taking_text(&mut table(&robot, &bad), &robot).unwrap_err();
