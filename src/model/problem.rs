@@ -4,7 +4,7 @@
 //! `min |r|^2 + sum_k (w c_k)^2`).
 
 use super::{apply_basis, term_twist, ErrorModel};
-use crate::kinematics::{rotation_vector, Chain, Twist};
+use crate::kinematics::{Chain, Twist};
 use crate::measure::Measurements;
 use crate::params::ParamSet;
 use crate::robot::ParamGroup;
@@ -174,16 +174,7 @@ impl Problem for ModelProblem<'_> {
         self.eval_blocks(x, blocks.iter().copied().enumerate(), want_jac, sink);
     }
     fn magnitude(&self) -> f64 {
-        let points = (0..self.data.len())
-            .map(|i| {
-                let p = self.data.position(i);
-                p.x.abs().max(p.y.abs()).max(p.z.abs())
-            })
-            .fold(0.0, f64::max);
-        match self.data {
-            Measurements::Points(_) => points,
-            Measurements::Poses(_) => points.max(std::f64::consts::PI * self.weight),
-        }
+        self.data.magnitude(self.weight)
     }
 }
 
@@ -205,11 +196,14 @@ impl ModelProblem<'_> {
         }
         let bases = self.bases();
         let rows = self.data.rows_per_measurement();
-        // The Jacobian rows of one block: zero except the chain elements' columns and the
-        // columns of the row's non-zero basis values, which are set for the block and put back
-        // to zero after it (`set`), so every block sees the dense rows `apply` would give.
-        let mut jac = vec![0.0; if want_jac { rows * n } else { 0 }];
+        // The tool twists of every free parameter for one block: zero except the chain
+        // elements' and the columns of the row's non-zero basis values, which are set for the
+        // block and put back to zero before the next (`set`), so every block sees the twists
+        // `apply` would give.
+        let mut out = vec![Twist::default(); if want_jac { n } else { 0 }];
         let mut set: Vec<usize> = Vec::new();
+        let mut jac = vec![0.0; if want_jac { rows * n } else { 0 }];
+        let mut res = vec![0.0; rows];
         let (mut which, mut tw) = (Vec::new(), Vec::new());
         let m = self.data.len();
         let w = self.weight;
@@ -234,49 +228,26 @@ impl ModelProblem<'_> {
                 basis,
                 want_jac.then_some((&self.elements[..], &mut which, &mut tw)),
             );
-            let dp = f.p - self.data.position(i);
+            self.data.residual(i, &f, w, &mut res);
             if want_jac {
                 for &k in &set {
-                    for a in 0..rows {
-                        jac[a * n + k] = 0.0;
-                    }
+                    out[k] = Twist::default();
                 }
                 set.clear();
-                let put = |jac: &mut [f64], k: usize, t: &Twist| match self.data {
-                    Measurements::Points(_) => {
-                        jac[k] = t.lin.x;
-                        jac[n + k] = t.lin.y;
-                        jac[2 * n + k] = t.lin.z;
-                    }
-                    Measurements::Poses(_) => {
-                        for a in 0..3 {
-                            jac[a * n + k] = t.lin[a];
-                            jac[(3 + a) * n + k] = t.ang[a] * w;
-                        }
-                    }
-                };
-                for (k, t) in tw[..ne].iter().enumerate() {
-                    put(&mut jac, k, t);
-                }
+                out[..ne].copy_from_slice(&tw[..ne]);
                 for &(t, phi) in basis {
                     if let Some(col) = free[t] {
                         let jt = term_twist(self.model, &chain, &tw, ne, t);
-                        let v = Twist {
+                        out[ne + col] = Twist {
                             lin: jt.lin * phi,
                             ang: jt.ang * phi,
                         };
-                        put(&mut jac, ne + col, &v);
                         set.push(ne + col);
                     }
                 }
+                self.data.jacobian(&out, w, &mut jac);
             }
-            match self.data {
-                Measurements::Points(_) => sink(s, &[dp.x, dp.y, dp.z], &jac),
-                Measurements::Poses(p) => {
-                    let dr = rotation_vector(&(f.r * p.r[i].transpose())) * w;
-                    sink(s, &[dp.x, dp.y, dp.z, dr.x, dr.y, dr.z], &jac);
-                }
-            }
+            sink(s, &res, &jac);
         }
     }
 }

@@ -26,13 +26,12 @@ pub use file::{csv, read_configurations, Configurations};
 use crate::error::{Error, Result};
 use crate::identify::pipeline::BaseMode;
 use crate::measure::{MeasureKind, Measurements};
-use crate::measure::{Points, Poses};
 use crate::params::ParamSet;
-use crate::robot::{ParamGroup, Robot};
+use crate::robot::Robot;
 use crate::solve::identifiability::{self, Observability, Unidentifiable};
 use admissible::Constraints;
 use design::{Blocks, SearchOptions};
-use nalgebra::{DMatrix, Matrix3, Vector3};
+use nalgebra::DMatrix;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -147,40 +146,9 @@ pub struct Setup {
 }
 
 /// The parameters identify frees for `mode`: `Identify` adds every base parameter,
-/// `Register` and `Fixed` remove them (the rule of [`crate::identify::pipeline::identify`]).
+/// `Register` and `Fixed` remove them ([`BaseMode::free_parameters`], the rule identify uses).
 pub fn effective_params(robot: &Robot, params: &ParamSet, mode: BaseMode) -> ParamSet {
-    let (_, all) = robot.compile();
-    let names = params.names();
-    ParamSet {
-        params: all
-            .into_iter()
-            .filter(|p| match (mode, p.group) {
-                (BaseMode::Identify, ParamGroup::Base) => true,
-                (_, ParamGroup::Base) => false,
-                _ => names.contains(&p.name),
-            })
-            .collect(),
-    }
-}
-
-/// Measurements at `configs` with placeholder readings (the Jacobian does not depend on them).
-fn placeholder(kind: MeasureKind, dof: usize, configs: &[Vec<f64>]) -> Measurements {
-    match kind {
-        MeasureKind::Poses => {
-            let mut p = Poses::new(dof);
-            for q in configs {
-                p.push(q, Vector3::zeros(), Matrix3::identity());
-            }
-            Measurements::Poses(p)
-        }
-        _ => {
-            let mut p = Points::new(dof);
-            for q in configs {
-                p.push(q, Vector3::zeros());
-            }
-            Measurements::Points(p)
-        }
-    }
+    mode.free_parameters(robot, params).0
 }
 
 /// The Jacobian blocks of `configs` for the chain elements `elements`, divided by `scales`
@@ -194,7 +162,7 @@ fn jacobian_blocks(
     scales: Option<&[f64]>,
 ) -> Blocks {
     let chain = robot.chain();
-    let data = placeholder(kind, robot.dof(), configs);
+    let data = Measurements::placeholder(kind, robot.dof(), configs);
     let problem = data.problem(&chain, elements.to_vec(), weight);
     let p = problem.dim();
     let rows = problem.max_rows();
@@ -222,7 +190,7 @@ pub fn setup(robot: &Robot, cfg: &Config, pool: &[Vec<f64>]) -> Result<Setup> {
     }
     let weight = cfg.orientation_weight.unwrap_or_else(|| robot.reach());
     let chain = robot.chain();
-    let data = placeholder(cfg.measure, robot.dof(), pool);
+    let data = Measurements::placeholder(cfg.measure, robot.dof(), pool);
     let problem = data.problem(&chain, set.elements(), weight);
     let zero = vec![0.0; set.len()];
     let analysis = identifiability::analyse_problem(
