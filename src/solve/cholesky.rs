@@ -12,7 +12,7 @@
 //! then a rounded sum), then `l_jj = sqrt(a_jj)` and `l_ij = a_ij / l_jj`. Every entry's value
 //! is fixed by that sequence of operations alone, so any schedule that gives each entry the same
 //! updates in the same order of `k` gives the same bytes. [`cholesky`] takes the columns in
-//! panels of [`PANEL`]: first the updates of the whole panel from the columns before it, four
+//! panels of `PANEL` (32): first the updates of the whole panel from the columns before it, four
 //! rows by four columns at a time with the sixteen running values in registers while `k` runs
 //! (the product and the sum stay separate instructions, no fused multiply-add), then the columns
 //! of the panel one after the other exactly as nalgebra does. On a 459-parameter model this is
