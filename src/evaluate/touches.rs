@@ -11,7 +11,7 @@
 use super::stats::AxisStats;
 use super::{groups, FitRows, Group, ModelSpec, Placement};
 use crate::error::{Error, Result};
-use crate::measure::planes::{Planes, Touches};
+use crate::measure::planes::{canonical_sign, scatter, Planes, Touches};
 use crate::robot::Robot;
 use crate::units::Units;
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
@@ -46,25 +46,11 @@ pub struct PlaneUsed {
     pub distance_to: Option<usize>,
 }
 
-/// Make a fitted normal's sign deterministic: its largest component is positive.
-fn canonical_sign(n: Vector3<f64>) -> Vector3<f64> {
-    let k = n.iamax();
-    if n[k] < 0.0 {
-        -n
-    } else {
-        n
-    }
-}
-
 fn collinear(points: &[Vector3<f64>]) -> bool {
     if points.len() < 3 {
         return true;
     }
-    let c = points.iter().sum::<Vector3<f64>>() / points.len() as f64;
-    let mut m = Matrix3::zeros();
-    for p in points {
-        m += (p - c) * (p - c).transpose();
-    }
+    let (m, _) = scatter(points);
     let mut ev: Vec<f64> = SymmetricEigen::new(m).eigenvalues.iter().copied().collect();
     ev.sort_by(|a, b| b.total_cmp(a));
     ev[1] <= 1e-12 * ev[0].max(1e-300)
@@ -76,11 +62,7 @@ pub fn fit_plane(points: &[Vector3<f64>]) -> Option<(Vector3<f64>, f64)> {
     if collinear(points) {
         return None;
     }
-    let c = points.iter().sum::<Vector3<f64>>() / points.len() as f64;
-    let mut m = Matrix3::zeros();
-    for p in points {
-        m += (p - c) * (p - c).transpose();
-    }
+    let (m, c) = scatter(points);
     let e = SymmetricEigen::new(m);
     let k = e.eigenvalues.imin();
     let n = canonical_sign(e.eigenvectors.column(k).into_owned());
@@ -202,12 +184,6 @@ fn fit_rows_of(data: &Touches, k: usize, fit: &FitRows) -> Vec<usize> {
     }
 }
 
-/// The scatter matrix of points about their centroid.
-fn scatter(points: &[Vector3<f64>]) -> Matrix3<f64> {
-    let c = points.iter().sum::<Vector3<f64>>() / points.len().max(1) as f64;
-    points.iter().map(|p| (p - c) * (p - c).transpose()).sum()
-}
-
 /// Two parallel planes a known distance apart (a `[[distance]]` of the plane file), fitted
 /// together: one normal `n` (known from either plane, or the smallest-eigenvalue direction of
 /// the summed within-plane scatter, the least-squares normal of two parallel planes with free
@@ -230,7 +206,7 @@ fn fit_pair(
             if collinear(pa) && collinear(pb) || collinear(&all) {
                 return None;
             }
-            let e = SymmetricEigen::new(scatter(pa) + scatter(pb));
+            let e = SymmetricEigen::new(scatter(pa).0 + scatter(pb).0);
             canonical_sign(e.eigenvectors.column(e.eigenvalues.imin()).into_owned())
         }
     };

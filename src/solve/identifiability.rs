@@ -13,6 +13,7 @@
 //! O3 = s_L (minimum singular value), O4 = s_L^2 / s_1 (noise amplification index, Nahvi and
 //! Hollerbach).
 
+use super::column_norms;
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
@@ -102,10 +103,6 @@ pub struct Rank {
     pub identifiable: Vec<usize>,
     /// The parameters held at nominal, with the reason.
     pub unidentifiable: Vec<Unidentifiable>,
-}
-
-fn column_norms(jac: &DMatrix<f64>) -> Vec<f64> {
-    (0..jac.ncols()).map(|c| jac.column(c).norm()).collect()
 }
 
 /// The rank-revealing Gram-Schmidt QR of the module documentation (modified Gram-Schmidt applied

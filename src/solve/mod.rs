@@ -373,6 +373,25 @@ pub fn sum_of_squares(problem: &dyn Problem, x: &[f64]) -> f64 {
     .sum()
 }
 
+/// The Euclidean length of every column of a stacked Jacobian: the one column scaling of every
+/// rank decision and column-scaled step (identifiability, the plane observability, Zhong and
+/// Lewis's eq. 17), so they do not depend on the units. Levenberg-Marquardt, which never stacks
+/// the Jacobian, takes the same lengths from the diagonal of `J^T J` (`lm::column_scales`).
+pub fn column_norms(jac: &DMatrix<f64>) -> Vec<f64> {
+    (0..jac.ncols()).map(|c| jac.column(c).norm()).collect()
+}
+
+/// `jac` with every column divided by its length (a zero column by 1e-300, so it stays zero),
+/// and the lengths divided by.
+pub fn unit_columns(jac: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>) {
+    let norms: Vec<f64> = column_norms(jac).iter().map(|v| v.max(1e-300)).collect();
+    let mut m = jac.clone();
+    for (c, nc) in norms.iter().enumerate() {
+        m.column_mut(c).scale_mut(1.0 / nc);
+    }
+    (m, norms)
+}
+
 /// The stacked residuals and Jacobian of the blocks `which` (all blocks when `None`).
 pub fn stacked(
     problem: &dyn Problem,

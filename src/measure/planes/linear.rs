@@ -29,6 +29,7 @@ use crate::kinematics::{Chain, Twist};
 use crate::measure::planes::problem::{NormalSpec, OffsetSpec, PlaneModel};
 use crate::measure::planes::{Planes, Touches};
 use crate::solve::solver::{Convergence, Stop};
+use crate::solve::unit_columns;
 use nalgebra::{DMatrix, DVector, Vector3};
 use serde::Serialize;
 
@@ -261,11 +262,7 @@ pub fn solve(
             break;
         }
         // Column-scaled normal equations with the ridge of eq. 17.
-        let norms: Vec<f64> = (0..n).map(|c| h.column(c).norm().max(1e-300)).collect();
-        let mut hs = h.clone();
-        for (c, nc) in norms.iter().enumerate() {
-            hs.column_mut(c).scale_mut(1.0 / nc);
-        }
+        let (hs, norms) = unit_columns(&h);
         let mut a = hs.transpose() * &hs;
         for c in 0..n {
             a[(c, c)] += opts.ridge;

@@ -589,17 +589,35 @@ pub fn write_touch_log(
 /// equation (Zhong and Lewis eq. 12), and a plane of unknown orientation needs three to be defined.
 pub const MIN_TOUCHES: usize = 4;
 
-/// The spread of points: square roots of the eigenvalues of their covariance, largest first, and
-/// the eigenvector of the smallest (the best-fit plane normal).
-pub fn spread(points: &[Vector3<f64>]) -> ([f64; 3], Vector3<f64>, Vector3<f64>) {
-    let n = points.len().max(1) as f64;
-    let c = points.iter().sum::<Vector3<f64>>() / n;
+/// The centroid `c` of `points` (the origin for none) and their scatter matrix about it,
+/// `sum (p - c)(p - c)^T`: the one place a plane is fitted from (the total least squares normal is
+/// its eigenvector of the smallest eigenvalue), used by [`spread`], the start normals of
+/// [`problem::PlaneModel`] and `evaluate`'s plane fits.
+pub fn scatter(points: &[Vector3<f64>]) -> (Matrix3<f64>, Vector3<f64>) {
+    let c = points.iter().sum::<Vector3<f64>>() / points.len().max(1) as f64;
     let mut m = Matrix3::zeros();
     for p in points {
         let d = p - c;
         m += d * d.transpose();
     }
-    m /= n;
+    (m, c)
+}
+
+/// A plane normal's sign made deterministic: its largest component is positive.
+pub fn canonical_sign(n: Vector3<f64>) -> Vector3<f64> {
+    let k = n.iamax();
+    if n[k] < 0.0 {
+        -n
+    } else {
+        n
+    }
+}
+
+/// The spread of points: square roots of the eigenvalues of their covariance, largest first, and
+/// the eigenvector of the smallest (the best-fit plane normal).
+pub fn spread(points: &[Vector3<f64>]) -> ([f64; 3], Vector3<f64>, Vector3<f64>) {
+    let (mut m, c) = scatter(points);
+    m /= points.len().max(1) as f64;
     let e = m.symmetric_eigen();
     let mut idx = [0usize, 1, 2];
     idx.sort_by(|&a, &b| e.eigenvalues[b].total_cmp(&e.eigenvalues[a]));

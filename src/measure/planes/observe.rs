@@ -28,7 +28,7 @@ use super::{Planes, Touches};
 use crate::kinematics::{Chain, Twist};
 use crate::params::ParamSet;
 use crate::solve::identifiability::{self, Analysis, Unidentifiable};
-use crate::solve::{sample_blocks, stacked};
+use crate::solve::{sample_blocks, stacked, unit_columns};
 use crate::units::Quantity;
 use nalgebra::{DMatrix, DVector, Vector3};
 use serde::Serialize;
@@ -148,16 +148,7 @@ pub fn analyse(
     let ne = elements.len();
     let rows = sample_blocks(touches.len(), identifiability::MAX_ANALYSIS_BLOCKS);
     let (jac, _) = stacked(&prob, &x0, Some(&rows));
-    let norms: Vec<f64> = (0..jac.ncols())
-        .map(|c| jac.column(c).norm().max(1e-300))
-        .collect();
-    let scaled = {
-        let mut m = jac.clone();
-        for (c, nc) in norms.iter().enumerate() {
-            m.column_mut(c).scale_mut(1.0 / nc);
-        }
-        m
-    };
+    let (scaled, norms) = unit_columns(&jac);
     let mut held: Vec<usize> = Vec::new();
     let mut unident: Vec<Unidentifiable> = Vec::new();
     let mut kinds: Vec<GaugeKind> = Vec::new();

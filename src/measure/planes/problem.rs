@@ -13,7 +13,7 @@
 //! - an unknown offset: one parameter; the second plane of a `distance` has
 //!   `offset = offset_first + s d`, with the side `s = +-1` taken from the nominal touches.
 
-use super::{spread, Planes, Touches};
+use super::{canonical_sign, spread, Planes, Touches};
 use crate::kinematics::{Chain, Twist};
 use crate::solve::{BlockSink, Problem};
 use nalgebra::Vector3;
@@ -143,11 +143,7 @@ impl PlaneModel {
                             pts[k].iter().map(move |p| p - c)
                         })
                         .collect();
-                    let (_, mut n0, _) = spread(&pooled);
-                    let big = n0.iamax();
-                    if n0[big] < 0.0 {
-                        n0 = -n0;
-                    }
+                    let mut n0 = canonical_sign(spread(&pooled).1);
                     // A known offset fixes the sense of the normal: n . p = offset.
                     if let Some((k, o)) = m
                         .iter()
