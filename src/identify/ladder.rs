@@ -1098,4 +1098,70 @@ mod tests {
         let none = search_harmonics(&noise, &jj, &joints, &rev, 120, 4);
         assert!(none.iter().all(|o| o.is_empty()), "{none:?}");
     }
+
+    /// Residuals of joint-2 errors `dq(q2)` seen through a fixed lever, with N(0, 0.01 mm)
+    /// noise, on `m` rows.
+    #[allow(clippy::type_complexity)]
+    fn joint2_residual(
+        m: usize,
+        dq: impl Fn(f64) -> f64,
+    ) -> (
+        Vec<nalgebra::Vector3<f64>>,
+        Vec<Vec<nalgebra::Vector3<f64>>>,
+        Vec<Vec<f64>>,
+    ) {
+        use rand_distr::Distribution;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let nd = rand_distr::Normal::new(0.0, 0.01).unwrap();
+        let (mut res, mut jj, mut joints) = (Vec::new(), Vec::new(), Vec::new());
+        for i in 0..m {
+            let t = i as f64 / m as f64;
+            let q = vec![
+                (5.0 * t).sin(),
+                -3.0 + 6.0 * t,
+                (2.0 * t).cos(),
+                t,
+                t * t,
+                0.0,
+            ];
+            let jv: Vec<nalgebra::Vector3<f64>> = (0..6)
+                .map(|j| {
+                    let a = j as f64 + 3.0 * t;
+                    nalgebra::Vector3::new(800.0 * a.cos(), 800.0 * a.sin(), 300.0)
+                })
+                .collect();
+            let n = nalgebra::Vector3::new(
+                nd.sample(&mut rng),
+                nd.sample(&mut rng),
+                nd.sample(&mut rng),
+            );
+            res.push(jv[1] * dq(q[1]) + n);
+            joints.push(q);
+            jj.push(jv);
+        }
+        (res, jj, joints)
+    }
+
+    #[test]
+    fn the_second_harmonic_of_a_found_gear_order_pays_a_smaller_price() {
+        // Order 50 on joint 2, strong, and its second harmonic 100, too weak for the price of
+        // searching every order on every joint but not for that of the two orders (25, 100)
+        // twice or half of 50.
+        let rev = [true, true, true, true, true, false];
+        // (At this seed order 100 alone is found from 6e-6 up, and not at 5e-6; with order 50 from
+        // 5e-6 up, not at 4e-6.)
+        let weak = 5e-6;
+        let (res, jj, q) =
+            joint2_residual(490, |a| 4e-5 * (50.0 * a).sin() + weak * (100.0 * a).cos());
+        let found = search_harmonics(&res, &jj, &q, &rev, 120, 12);
+        assert_eq!(found[1], vec![50, 100], "{found:?}");
+        assert!(found
+            .iter()
+            .enumerate()
+            .all(|(j, o)| j == 1 || o.is_empty()));
+        // The same weak order 100 without its gear order: not found.
+        let (res, jj, q) = joint2_residual(490, |a| weak * (100.0 * a).cos());
+        let alone = search_harmonics(&res, &jj, &q, &rev, 120, 12);
+        assert!(alone.iter().all(|o| o.is_empty()), "{alone:?}");
+    }
 }
