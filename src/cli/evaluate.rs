@@ -166,14 +166,47 @@ fn check_plausible(
     plausibility::check_range(table, nominal, reach)?;
     let sample = plausibility::sample_of(
         table,
-        data.q.iter().map(|q| q.as_slice()).collect(),
+        data.rows().collect(),
         data.p.clone(),
         data.r.is_some(),
     );
     plausibility::check_units(nominal, &sample, format, &table.source, fixed)?;
     let chain = nominal.chain();
-    let model: Vec<_> = data.q.iter().map(|q| chain.fk(q).p).collect();
+    // Every row's forward kinematics on all cores, in row order (the same points on any number).
+    let model: Vec<_> = evaluate::in_order(data.len(), |i| chain.fk(data.joints(i)).p);
     plausibility::check_scale(&model, &data.p, nominal.units, &table.source)
+}
+
+/// The models a point or pose log is evaluated with, the same for `kincal evaluate` and
+/// `kincal report`: the nominal robot, its base registered unless `keep_base`, and the
+/// calibrated one, its base as calibrated unless `refit_base`.
+pub(super) fn log_models<'a>(
+    nominal: &'a Robot,
+    calibrated: Option<&'a Robot>,
+    keep_base: bool,
+    refit_base: bool,
+) -> Vec<ModelSpec<'a>> {
+    let mut models = vec![ModelSpec {
+        label: "nominal",
+        robot: nominal,
+        base: if keep_base {
+            Placement::AsGiven
+        } else {
+            Placement::Register
+        },
+    }];
+    if let Some(c) = calibrated {
+        models.push(ModelSpec {
+            label: "calibrated",
+            robot: c,
+            base: if refit_base {
+                Placement::Register
+            } else {
+                Placement::AsGiven
+            },
+        });
+    }
+    models
 }
 
 const GATE_FLAGS: [&str; 2] = ["--fail-above", "--fail-above-max"];
@@ -207,7 +240,7 @@ pub fn run(a: EvaluateArgs) -> Result<()> {
     };
     let format = a.format.format()?;
     let input = Input::from_arg(&a.log);
-    let (table, kind) = read_log(&input, &nominal, &format)?;
+    let (mut table, kind) = read_log(&input, &nominal, &format)?;
     let mut iso = None;
     let eval = match kind {
         MeasureKind::Points | MeasureKind::Poses => {
@@ -218,12 +251,17 @@ pub fn run(a: EvaluateArgs) -> Result<()> {
                     table.source
                 )));
             }
-            let mut data = Measured::from_table(&table, kind, &nominal)?;
+            let mut data = Measured::from_table(&mut table, kind, &nominal)?;
             check_plausible(&table, &data, &nominal, &format, a.keep_base)?;
+            // The numbers are in `data` now: free the table's copy (a million rows of a pose log
+            // are about 100 MB); its source, lines and `cycle` column are still read below.
+            table.numeric = Default::default();
             split(&a, calibrated.as_ref(), &mut data.meta)?;
             for robot in std::iter::once(&nominal).chain(calibrated.as_ref()) {
                 let kin = crate::model::record::kinematics(robot);
-                for w in crate::model::record::range_warnings(robot, &kin, &data.q, &table.source) {
+                for w in
+                    crate::model::record::range_warnings(robot, &kin, data.rows(), &table.source)
+                {
                     crate::io::diag::warn(&w);
                 }
             }
@@ -236,26 +274,7 @@ pub fn run(a: EvaluateArgs) -> Result<()> {
             ) {
                 crate::io::diag::warn(&w);
             }
-            let mut models = vec![ModelSpec {
-                label: "nominal",
-                robot: &nominal,
-                base: if a.keep_base {
-                    Placement::AsGiven
-                } else {
-                    Placement::Register
-                },
-            }];
-            if let Some(c) = &calibrated {
-                models.push(ModelSpec {
-                    label: "calibrated",
-                    robot: c,
-                    base: if a.refit_base {
-                        Placement::Register
-                    } else {
-                        Placement::AsGiven
-                    },
-                });
-            }
+            let models = log_models(&nominal, calibrated.as_ref(), a.keep_base, a.refit_base);
             let r = evaluate::evaluate_points(&nominal, &models, &data, &table.source)?;
             if a.iso9283 {
                 iso = Some(evaluate::iso9283::analyse(
