@@ -648,14 +648,23 @@ pub fn climb<'a>(
                 t.fitter.name()
             );
             tell(&what);
-            let r = cv::run_fold(
-                t.fitter.as_ref(),
-                train,
-                meta,
-                f,
-                &members[t.scheme],
-                t.fold,
-            );
+            // A fold that panics (a bug) still reports, as a failed fold, so no thread waits
+            // for it for ever.
+            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                cv::run_fold(
+                    t.fitter.as_ref(),
+                    train,
+                    meta,
+                    f,
+                    &members[t.scheme],
+                    t.fold,
+                )
+            }))
+            .unwrap_or_else(|_| {
+                Err(crate::error::Error::Failed(format!(
+                    "{what} stopped on an internal error (a bug in kincal; please report it)"
+                )))
+            });
             pool.done((t.rung, t.scheme, t.fold), r);
             done.fetch_add(1, Ordering::Relaxed);
             tell(&what);
