@@ -725,3 +725,70 @@ fn payloads_reach_the_folds_the_campaigns_and_the_ladder() {
     let k = held(&r, "k_fold");
     assert!(k < 1e-4, "auto: held-out mean {k} mm ({chosen})");
 }
+
+/// A touch log with a payload column: touches are fitted and evaluated with the geometric model,
+/// so identify and evaluate say the column has no effect (summary and report), and the fit is
+/// the same as without the column.
+#[test]
+fn a_touch_log_with_payload_says_the_column_has_no_effect() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = root().join("datasets/puma560-planes");
+    let text = std::fs::read_to_string(src.join("touches-table2-scale.csv")).unwrap();
+    let mut with = String::new();
+    for (k, line) in text.lines().enumerate() {
+        with.push_str(line);
+        with.push_str(if k == 0 { ",payload\n" } else { ",5\n" });
+    }
+    let log = dir.path().join("touches.csv");
+    std::fs::write(&log, with).unwrap();
+    let planes = src.join("planes-aligned.toml").display().to_string();
+    let robot = robot_arg("puma560.toml");
+    let fit = |log: &Path, name: &str| {
+        let out = dir.path().join(format!("{name}.toml"));
+        let rep = dir.path().join(format!("{name}.json"));
+        let (code, _, err) = run_kincal(&[
+            "identify",
+            "--robot",
+            &robot,
+            "--planes",
+            &planes,
+            "-o",
+            out.to_str().unwrap(),
+            "--report",
+            rep.to_str().unwrap(),
+            log.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&rep).unwrap()).unwrap();
+        (err, report, std::fs::read_to_string(&out).unwrap())
+    };
+    let (err, report, calibrated) = fit(&log, "with");
+    assert!(err.contains("the payload column has no effect"), "{err}");
+    let warned = report["warnings"].as_array().unwrap().iter().any(|w| {
+        w.as_str()
+            .unwrap()
+            .contains("the payload column has no effect")
+    });
+    assert!(warned, "{}", report["warnings"]);
+    let (err0, _, calibrated0) = fit(&src.join("touches-table2-scale.csv"), "without");
+    assert!(!err0.contains("payload"), "{err0}");
+    // The same parameters (the record's file names differ).
+    let values = |t: &str| -> Vec<String> {
+        t.lines()
+            .filter(|l| !l.contains("touches") && !l.contains(".csv"))
+            .map(str::to_string)
+            .collect()
+    };
+    assert_eq!(values(&calibrated), values(&calibrated0));
+    let (code, _, err) = run_kincal(&[
+        "evaluate",
+        "--robot",
+        &robot,
+        "--planes",
+        &planes,
+        log.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("the payload column has no effect"), "{err}");
+}

@@ -312,6 +312,9 @@ pub fn run(a: EvaluateArgs) -> Result<()> {
                 crate::io::diag::warn(w);
             }
             let mut data = touches_from_table(&table, &nominal, &planes)?;
+            if let Some(w) = data.payload_warning() {
+                crate::io::diag::warn(&w);
+            }
             split(&a, calibrated.as_ref(), &mut data.meta)?;
             let mut models = vec![ModelSpec {
                 label: "nominal",

@@ -189,6 +189,7 @@ pub fn identify_planes(
 ) -> Result<Identified> {
     let u = robot.units;
     let mut warnings = planes.warnings.clone();
+    warnings.extend(touches.payload_warning());
     let split_cfg = pipeline::Config {
         train: cfg.train,
         seed: cfg.seed,

@@ -369,6 +369,9 @@ pub struct Touches {
     pub reported: Option<Vec<Vector3<f64>>>,
     /// Lines, `id`, `set`, `region` of each touch.
     pub meta: LogMeta,
+    /// Whether the log has payload columns ([`crate::measure::payload::PAYLOAD_COLUMNS`]), which
+    /// touches do not read ([`Touches::payload_warning`]).
+    pub payload_columns: bool,
 }
 
 impl Touches {
@@ -382,6 +385,17 @@ impl Touches {
     /// Number of touches.
     pub fn len(&self) -> usize {
         self.plane.len()
+    }
+    /// The warning for a touch log with payload columns: touches are fitted and evaluated with
+    /// the geometric chain alone (the terms a payload acts through are fitted from point and
+    /// pose logs), so the columns change nothing; `None` without them.
+    pub fn payload_warning(&self) -> Option<String> {
+        self.payload_columns.then(|| {
+            format!(
+                "{}: the payload column has no effect: touch logs (--planes) are fitted and evaluated with the geometric model, and the compliance and tilt terms a payload acts through are fitted from point and pose logs",
+                self.meta.source
+            )
+        })
     }
     /// True when empty.
     pub fn is_empty(&self) -> bool {
@@ -446,6 +460,7 @@ pub fn read_touches_with(
 ) -> Result<Touches> {
     let spec = TableSpec::required(&joint_names(robot.dof()))
         .optional(&["x", "y", "z"])
+        .optional(&crate::measure::payload::PAYLOAD_COLUMNS)
         .text(&["plane", "id", "set", "region"])
         .with_format(format, robot);
     let table = read_table(input, &spec).map_err(|e| match e {
@@ -496,6 +511,9 @@ pub fn touches_from_table(table: &Table, robot: &Robot, planes: &Planes) -> Resu
     let qc: Vec<&[f64]> = qn.iter().map(|n| table.col(n)).collect();
     let u = robot.units;
     let mut t = Touches::new(robot.dof());
+    t.payload_columns = crate::measure::payload::PAYLOAD_COLUMNS
+        .iter()
+        .any(|c| table.get(c).is_some());
     let mut q = vec![0.0; robot.dof()];
     for i in 0..table.len() {
         let label = labels[i].trim();
