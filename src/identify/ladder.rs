@@ -687,13 +687,15 @@ pub fn climb<'a>(
         let _closing = ClosePool(&pool);
         let chain = (|| -> Result<Rungs<'a>> {
             let mut rungs: Rungs<'a> = Vec::new();
-            let mut held: Vec<String> = Vec::new();
+            // The names the rungs added so far found unidentifiable, held in every richer rung
+            // (a rung that is skipped, or a tilt rung set aside, adds none).
+            let held: std::cell::RefCell<Vec<String>> = Default::default();
             // A richer rung the training split cannot carry (more free parameters than its
             // equations, or more identified ones than a fold's) is skipped with the reason:
             // returns whether the rung was added.
-            let mut add_rung = |spec: ModelSpec, rungs: &mut Rungs<'a>| -> Result<bool> {
+            let add_rung = |spec: ModelSpec, rungs: &mut Rungs<'a>| -> Result<bool> {
                 let mut f = fitter(&spec);
-                f.exclude = held.clone();
+                f.exclude = held.borrow().clone();
                 let equations = train.len() * train.rows_per_measurement();
                 if !rungs.is_empty() {
                     let free = f.free_parameters(train)?;
@@ -708,15 +710,6 @@ pub fn climb<'a>(
                 tell(&format!("identifiability: {}", f.name()));
                 let whole = f.analyse(train, meta)?;
                 done.fetch_add(1, Ordering::Relaxed);
-                // Spline coefficients are numbered per knot spacing, so only the others carry
-                // over.
-                held.extend(
-                    whole
-                        .unidentifiable
-                        .iter()
-                        .filter(|n| !n.contains(".spline."))
-                        .cloned(),
-                );
                 let parameters = whole.identified.len();
                 if let (false, Some((_, members))) = (rungs.is_empty(), planned.get()) {
                     // The fewest measurements a fold is fitted on.
@@ -735,6 +728,15 @@ pub fn climb<'a>(
                         return Ok(false);
                     }
                 }
+                // Spline coefficients are numbered per knot spacing, so only the others carry
+                // over.
+                held.borrow_mut().extend(
+                    whole
+                        .unidentifiable
+                        .iter()
+                        .filter(|n| !n.contains(".spline."))
+                        .cloned(),
+                );
                 f.keep = Some(whole.identified);
                 let f = Arc::new(f);
                 if planned.get().is_none() {
@@ -771,7 +773,9 @@ pub fn climb<'a>(
             let per_rung_folds = planned
                 .get()
                 .map_or(0, |(f, _)| f.iter().map(|f| f.labels.len()).sum::<usize>());
+            let held_without_tilt = held.borrow().clone();
             let tilt_added = add_rung(tilt.clone(), &mut rungs)?;
+            let mut folds_failed = false;
             let tilt_kept = tilt_added
                 && match pool.wait_for(3, 3 * per_rung_folds, &run) {
                     Some(results) => {
@@ -792,15 +796,22 @@ pub fn climb<'a>(
                             .collect::<Result<_>>()?;
                         choose(&scored).0 == 2
                     }
-                    None => false,
+                    None => {
+                        folds_failed = true;
+                        false
+                    }
                 };
             let base = if tilt_kept {
                 tilt.clone()
             } else {
                 if tilt_added {
-                    set_aside_tilt = Some(
-                    "+tilt: its gain over +compliance is not beyond one standard error (or it is worse than geometric on a held-out estimate); the rungs above build on +compliance".to_string(),
-                );
+                    set_aside_tilt = Some(if folds_failed {
+                        "+tilt: a cross-validation fold of the first three rungs failed, so its gain could not be judged; the rungs above build on +compliance".to_string()
+                    } else {
+                        "+tilt: its gain over +compliance is not beyond one standard error (or it is worse than geometric on a held-out estimate); the rungs above build on +compliance".to_string()
+                    });
+                    // What only the tilts made unidentifiable is free again without them.
+                    *held.borrow_mut() = held_without_tilt;
                 }
                 compliance.clone()
             };
