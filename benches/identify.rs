@@ -19,45 +19,33 @@ use kincal::measure::Measurements;
 use kincal::measure::Points;
 use kincal::params;
 use kincal::robot::Robot;
-use nalgebra::Vector3;
 use rand::SeedableRng;
-use rand_distr::{Distribution, Normal};
+use rand_distr::Normal;
 use std::hint::black_box;
 
 fn setup(n: usize) -> (Robot, params::ParamSet, Measurements, LogMeta) {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/ur5.toml");
-    let nominal = Robot::from_file(&path).unwrap();
-    let set = params::select(&nominal, None, "bench").unwrap();
-    let mut truth = nominal
-        .with_errors([
+    let (nominal, set, truth) = common::nominal_and_truth(
+        "ur5.toml",
+        &[
             ("a2", 0.4),
             ("a3", -0.3),
             ("d4", 0.2),
             ("alpha2", 0.02),
             ("theta3", -0.03),
             ("tool.z", 0.5),
-        ])
-        .unwrap();
-    truth.base = [2800.0, -450.0, 320.0, 1.5, -2.0, 147.0];
+        ],
+        [2800.0, -450.0, 320.0, 1.5, -2.0, 147.0],
+    );
     let chain = truth.chain();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let qs = kincal::simulate::random_configurations(&nominal, n, &mut rng);
     let nd = Normal::new(0.0, 0.01).unwrap();
     let mut pts = Points::new(6);
     for q in &qs {
-        let p = chain.fk(q).p
-            + Vector3::new(
-                nd.sample(&mut rng),
-                nd.sample(&mut rng),
-                nd.sample(&mut rng),
-            );
+        let p = chain.fk(q).p + common::noise3(&nd, &mut rng);
         pts.push(q, p);
     }
-    let meta = LogMeta {
-        source: "bench".into(),
-        lines: (2..n as u64 + 2).collect(),
-        ..Default::default()
-    };
+    let meta = common::bench_meta(n);
     (nominal, set, Measurements::Points(pts), meta)
 }
 

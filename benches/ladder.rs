@@ -31,9 +31,8 @@ use kincal::measure::Points;
 use kincal::model::{ErrorModel, ModelSpec};
 use kincal::params;
 use kincal::robot::Robot;
-use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
-use rand_distr::{Distribution, Normal};
+use rand_distr::Normal;
 use std::hint::black_box;
 
 /// The previous release's CPU seconds for `--model auto` on 2,382 real UR10 points
@@ -65,20 +64,18 @@ const RANGES_DEG: [[f64; 2]; 6] = [
 ];
 
 fn setup(n: usize) -> (Robot, params::ParamSet, Measurements, LogMeta) {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/ur10.toml");
-    let nominal = Robot::from_file(&path).unwrap();
-    let set = params::select(&nominal, None, "bench").unwrap();
-    let mut truth = nominal
-        .with_errors([
+    let (nominal, set, truth) = common::nominal_and_truth(
+        "ur10.toml",
+        &[
             ("a2", 0.5),
             ("a3", -0.4),
             ("d4", 0.3),
             ("alpha2", 0.02),
             ("theta3", -0.03),
             ("tool.z", 0.4),
-        ])
-        .unwrap();
-    truth.base = [2100.0, -380.0, 450.0, 0.8, -1.2, 95.0];
+        ],
+        [2100.0, -380.0, 450.0, 0.8, -1.2, 95.0],
+    );
     let chain = truth.chain();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(18);
     let nd = Normal::new(0.0, 0.02).unwrap();
@@ -95,19 +92,10 @@ fn setup(n: usize) -> (Robot, params::ParamSet, Measurements, LogMeta) {
             + 5e-5 * (q[1]).cos();
         qe[2] += arcsec * (35.0 * (8.0 * q[2]).cos() + 20.0 * (23.0 * q[2]).sin())
             + 3e-5 * (q[1] + q[2]).cos();
-        let p = chain.fk(&qe).p
-            + Vector3::new(
-                nd.sample(&mut rng),
-                nd.sample(&mut rng),
-                nd.sample(&mut rng),
-            );
+        let p = chain.fk(&qe).p + common::noise3(&nd, &mut rng);
         pts.push(&q, p);
     }
-    let meta = LogMeta {
-        source: "bench".into(),
-        lines: (2..n as u64 + 2).collect(),
-        ..Default::default()
-    };
+    let meta = common::bench_meta(n);
     (nominal, set, Measurements::Points(pts), meta)
 }
 

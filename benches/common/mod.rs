@@ -65,3 +65,39 @@ pub fn filter() -> Option<String> {
 pub fn selected(name: &str) -> bool {
     filter().map_or(true, |f| name.contains(f.as_str()))
 }
+
+/// The simulated calibration a bench fits: robots/`name`, its complete default parameter set, and
+/// the truth robot (`name` with `errors`, measured from `base`).
+pub fn nominal_and_truth(
+    name: &str,
+    errors: &[(&str, f64)],
+    base: [f64; 6],
+) -> (
+    kincal::robot::Robot,
+    kincal::params::ParamSet,
+    kincal::robot::Robot,
+) {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("robots")
+        .join(name);
+    let nominal = kincal::robot::Robot::from_file(&path).unwrap();
+    let set = kincal::params::select(&nominal, None, "bench").unwrap();
+    let mut truth = nominal.with_errors(errors.iter().copied()).unwrap();
+    truth.base = base;
+    (nominal, set, truth)
+}
+
+/// Three independent draws of `noise` (x, y, z in that order).
+pub fn noise3(noise: &rand_distr::Normal<f64>, rng: &mut impl rand::Rng) -> nalgebra::Vector3<f64> {
+    use rand_distr::Distribution;
+    nalgebra::Vector3::new(noise.sample(rng), noise.sample(rng), noise.sample(rng))
+}
+
+/// The row metadata of `n` simulated measurements: one input named "bench", lines 2 on.
+pub fn bench_meta(n: usize) -> kincal::measure::logs::LogMeta {
+    kincal::measure::logs::LogMeta {
+        source: "bench".into(),
+        lines: (2..n as u64 + 2).collect(),
+        ..Default::default()
+    }
+}
