@@ -498,7 +498,7 @@ pub(crate) fn fit(
         robust::solve_with(problem.as_ref(), &x0, train.len(), &cfg.robust, &|p, x| {
             solver.solve(p, x)
         })?;
-    let convergence = solver.convergence(solution.stop);
+    let convergence = solver.convergence(&solution);
     let search = solution.search.clone();
     drop(solver);
     let (chain, model) = match model {

@@ -21,13 +21,14 @@ use crate::kinematics::Chain;
 use crate::measure::planes::linear::{self as planes_linear, PlanesLinearOptions};
 use crate::measure::planes::observe::{self, GaugeKind};
 use crate::measure::planes::problem::{NormalSpec, OffsetSpec, PlaneModel, PlaneProblem};
+use crate::measure::planes::solvers;
 use crate::measure::planes::{check_touches, Planes, Touches};
 use crate::measure::MeasureKind;
 use crate::params::ParamSet;
 use crate::robot::Robot;
 use crate::solve::lm::{self, inverse_normal, LmOptions};
 use crate::solve::robust::{self, Loss, RobustOptions};
-use crate::solve::solver::{Solver, SolverKind};
+use crate::solve::solver::SolverKind;
 use crate::solve::{identifiability, normal_equations};
 use serde::Serialize;
 
@@ -284,56 +285,18 @@ pub fn identify_planes(
         }
         warnings.push(msg);
     }
-    let mut robust_fit = None;
-    let (x, final_model, stop, iterations, convergence) = match cfg.solver {
-        SolverKind::De | SolverKind::Pso | SolverKind::Abc | SolverKind::Gsa => {
-            return Err(crate::error::Error::Usage(format!(
-                "--solver {} searches point and pose logs; a touch log with --planes is identified by lm or linear",
-                cfg.solver.name()
-            )))
-        }
-        SolverKind::Lm => {
-            let prob = PlaneProblem {
-                chain: &chain0,
-                elements: elements.clone(),
-                model: &model,
-                data: &train,
-                gauge: gauge.clone(),
-            };
-            let (sol, r) = robust::solve_with(&prob, &x0, train.len(), &cfg.robust, &|p, x| {
-                cfg.lm.solve(p, x)
-            })?;
-            robust_fit = r;
-            let mut c = cfg.lm.convergence(sol.stop);
-            c.criteria = format!(
-                "joint model of robot and plane parameters (residual normal . p - offset per touch); {}",
-                c.criteria
-            );
-            (sol.x, model.clone(), sol.stop, sol.iterations, c)
-        }
-        SolverKind::Linear => {
-            let res = planes_linear::solve(
-                &chain0,
-                &elements,
-                gauge.as_deref(),
-                &model,
-                &train,
-                &cfg.linear,
-            )?;
-            let cal = chain0.perturbed(&elements, &res.x);
-            // The unknown plane quantities, fitted to the calibrated robot's touches.
-            let after = PlaneModel::new(planes, &train, &cal);
-            let mut x = res.x.clone();
-            x.extend_from_slice(&after.start);
-            (
-                x,
-                after,
-                res.stop(),
-                res.iterations,
-                res.convergence(&cfg.linear),
-            )
-        }
+    let solver = solvers::solver_for(cfg.solver, cfg.lm, cfg.linear, cfg.robust, planes)?;
+    let start = PlaneProblem {
+        chain: &chain0,
+        elements: elements.clone(),
+        model: &model,
+        data: &train,
+        gauge: gauge.clone(),
     };
+    let solved = solver.solve(&start, &x0)?;
+    let convergence = solver.convergence(&solved);
+    let (stop, iterations) = (solved.solution.stop, solved.solution.iterations);
+    let (x, final_model, robust_fit) = (solved.solution.x, solved.model, solved.robust);
     let (xk, y) = x.split_at(ne);
     let chain = chain0.perturbed(&elements, xk);
     // Normal equations at the answer (gauge row included, so the held scale does not make them

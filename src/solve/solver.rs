@@ -18,18 +18,26 @@ use serde::Serialize;
 use std::sync::Arc;
 
 /// One solver over the one problem definition: Levenberg-Marquardt ([`lm::LmOptions`]), the
-/// linear step and ridge ([`linear::LinearOptions`]), and the derivative-free searches inside
-/// `identify` all implement it.
-pub trait Solver {
+/// linear step and ridge ([`linear::LinearOptions`]), the derivative-free searches inside
+/// `identify`, and Zhong and Lewis's plane models with the joint plane fit
+/// (`measure::planes::solvers`) all implement it.
+///
+/// `P` names the problems a solver reads ([`Problems`]): any [`Problem`] ([`AnyProblem`], the
+/// default), or a problem type of its own when the solver needs more than residuals and
+/// Jacobians (the plane models rebuild their linear models from a touch problem's chain, planes
+/// and touches). `S` is what it returns: a [`Solution`] (the default), or a type that holds one
+/// and what the solver rebuilt beside it ([`Solved`]).
+pub trait Solver<P: Problems = AnyProblem, S: Solved = Solution> {
     /// Which solver this is (the report's `solver`).
     fn kind(&self) -> SolverKind;
     /// Minimise the sum of squares of `problem` from `x0`.
-    fn solve(&self, problem: &dyn Problem, x0: &[f64]) -> Result<Solution>;
+    fn solve(&self, problem: &P::Of<'_>, x0: &[f64]) -> Result<S>;
     /// The convergence criteria in force, in words, for the report.
     fn criteria(&self) -> String;
-    /// The report's record of how a solution that stopped at `stop` converged: the criterion
-    /// that stopped it, the criteria in force and the solver's settings that shape it.
-    fn convergence(&self, stop: Stop) -> Convergence {
+    /// The report's record of how `solved` converged: the criterion that stopped it, the
+    /// criteria in force and the solver's settings that shape it.
+    fn convergence(&self, solved: &S) -> Convergence {
+        let stop = solved.solution().stop;
         Convergence {
             stop,
             reason: stop.describe().to_string(),
@@ -37,6 +45,32 @@ pub trait Solver {
             damping: None,
             ridge: None,
         }
+    }
+}
+
+/// The problems a [`Solver`] reads: `Of<'p>` is the problem type, borrowing for `'p`.
+pub trait Problems {
+    /// The problem type.
+    type Of<'p>: ?Sized;
+}
+
+/// Any [`Problem`]: what the least-squares solvers and the searches read.
+#[derive(Debug, Clone, Copy)]
+pub struct AnyProblem;
+
+impl Problems for AnyProblem {
+    type Of<'p> = dyn Problem + 'p;
+}
+
+/// What a [`Solver`] returns: a [`Solution`], possibly with what the solver rebuilt beside it.
+pub trait Solved {
+    /// The solution.
+    fn solution(&self) -> &Solution;
+}
+
+impl Solved for Solution {
+    fn solution(&self) -> &Solution {
+        self
     }
 }
 
@@ -70,7 +104,8 @@ impl Solver for lm::LmOptions {
             self.ftol, self.xtol, self.gtol, lm::ROUNDING_ULPS, self.max_iterations
         )
     }
-    fn convergence(&self, stop: Stop) -> Convergence {
+    fn convergence(&self, solved: &Solution) -> Convergence {
+        let stop = solved.stop;
         Convergence {
             stop,
             reason: stop.describe().to_string(),
@@ -91,7 +126,8 @@ impl Solver for linear::LinearOptions {
     fn criteria(&self) -> String {
         "one linearised least-squares step from the start model (Zhong and Lewis eq. 4; eq. 17 with a ridge); no iteration".to_string()
     }
-    fn convergence(&self, stop: Stop) -> Convergence {
+    fn convergence(&self, solved: &Solution) -> Convergence {
+        let stop = solved.stop;
         Convergence {
             stop,
             reason: stop.describe().to_string(),

@@ -28,7 +28,7 @@ use crate::error::{Error, Result};
 use crate::kinematics::{Chain, Twist};
 use crate::measure::planes::problem::{NormalSpec, OffsetSpec, PlaneModel};
 use crate::measure::planes::{Planes, Touches};
-use crate::solve::solver::{Convergence, Stop};
+use crate::solve::solver::Stop;
 use crate::solve::unit_columns;
 use nalgebra::{DMatrix, DVector, Vector3};
 use serde::Serialize;
@@ -76,21 +76,17 @@ impl PlanesLinearResult {
             Stop::MaxIterations
         }
     }
+}
 
-    /// The report's record of how these models converged under `opts` (the solver's own words).
-    pub fn convergence(&self, opts: &PlanesLinearOptions) -> Convergence {
-        let stop = self.stop();
-        Convergence {
-            stop,
-            reason: stop.describe().to_string(),
-            criteria: format!(
-                "Zhong and Lewis's linear models ({} equations: coplanarity of four consecutive touches, eq. 12, for planes of unknown orientation; differences of consecutive touches along the normal, eq. 14-16, for known orientation; absolute rows for known offsets and distances), regularised least squares (eq. 17, ridge {:e} on the column-scaled step), rebuilt at the updated model until the discrepancy |dX|^2 stops falling (at most {} updates); then the unknown plane parameters fitted to the calibrated touches",
-                self.rows, opts.ridge, opts.max_iterations
-            ),
-            damping: None,
-            ridge: Some(opts.ridge),
-        }
-    }
+/// The convergence criteria of the linear models under `opts`, in words, for the report (with the
+/// number of equations, `rows`, once they are built).
+pub fn criteria(rows: Option<usize>, opts: &PlanesLinearOptions) -> String {
+    format!(
+        "Zhong and Lewis's linear models ({}coplanarity of four consecutive touches, eq. 12, for planes of unknown orientation; differences of consecutive touches along the normal, eq. 14-16, for known orientation; absolute rows for known offsets and distances), regularised least squares (eq. 17, ridge {:e} on the column-scaled step), rebuilt at the updated model until the discrepancy |dX|^2 stops falling (at most {} updates); then the unknown plane parameters fitted to the calibrated touches",
+        rows.map_or(String::new(), |r| format!("{r} equations: ")),
+        opts.ridge,
+        opts.max_iterations
+    )
 }
 
 /// Check that the linear models can use what the plane file says (see the module documentation):

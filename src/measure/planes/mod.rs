@@ -22,6 +22,7 @@
 pub mod linear;
 pub mod observe;
 pub mod problem;
+pub mod solvers;
 pub mod synth;
 
 use super::logs::{check_joints, meta, LogMeta};
