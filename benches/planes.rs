@@ -7,7 +7,8 @@
 
 mod common;
 
-use kincal::identify::touches::{identify_planes, PlanesConfig};
+use kincal::identify::pipeline::Config;
+use kincal::identify::touches::identify_planes;
 use kincal::measure::planes::{synth::touch_planes, PlaneModel, PlaneProblem, Planes, Touches};
 use kincal::params;
 use kincal::robot::Robot;
@@ -78,9 +79,9 @@ fn main() {
         cpu * 1e6
     );
     for solver in [SolverKind::Lm, SolverKind::Linear] {
-        let cfg = PlanesConfig {
+        let cfg = Config {
             solver,
-            ..PlanesConfig::default()
+            ..Config::default()
         };
         let (wall, cpu) = common::median(11, || {
             std::hint::black_box(identify_planes(&r, &sel, &planes, &t, &cfg).unwrap());

@@ -148,6 +148,9 @@ pub struct Config {
     pub auto_model: bool,
     /// Told about each rung of the ladder as it starts.
     pub progress: Option<super::ladder::ProgressFn>,
+    /// Most model updates of Zhong and Lewis's plane models (touches with `--solver linear`;
+    /// their ridge is the linear step's, `options.linear.ridge`).
+    pub plane_updates: usize,
 }
 
 impl Default for Config {
@@ -168,6 +171,8 @@ impl Default for Config {
             ridge_maps: crate::model::DEFAULT_RIDGE_MAPS,
             auto_model: false,
             progress: None,
+            plane_updates: crate::measure::planes::linear::PlanesLinearOptions::default()
+                .max_iterations,
         }
     }
 }
@@ -580,23 +585,22 @@ impl Input<'_> {
 }
 
 /// Identify `robot`'s parameters `params` from any measurements: the one entry of `kincal
-/// identify`. Each kind's front half ([`identify`] through [`super::campaigns::identify`] for
-/// logs, [`super::touches::identify_planes`] for touches) reads, splits, checks, places the frame,
-/// analyses identifiability, solves and computes the statistics; `finish` is their one back half.
+/// identify`. A log with several campaigns first has each campaign's measurement frame fitted
+/// ([`super::campaigns::identify`]); every kind then runs the one [`flow`].
 pub fn run(robot: &Robot, params: &ParamSet, input: Input, cfg: &Config) -> Result<Identified> {
     match input {
         Input::Log { data, meta } => super::campaigns::identify(robot, params, data, meta, cfg),
-        Input::Touches { planes, touches } => super::touches::identify_planes(
+        Input::Touches { planes, touches } => flow(
             robot,
             params,
-            planes,
-            touches,
-            &super::touches::PlanesConfig::from_config(cfg),
+            &super::touches::TouchInput { planes, touches },
+            cfg,
         ),
     }
 }
 
-/// Identify `robot`'s parameters `params` from `data` (rows described by `meta`).
+/// Identify `robot`'s parameters `params` from `data` (rows described by `meta`): the [`flow`]
+/// of a point or pose log.
 pub fn identify(
     robot: &Robot,
     params: &ParamSet,
@@ -604,250 +608,471 @@ pub fn identify(
     meta: &LogMeta,
     cfg: &Config,
 ) -> Result<Identified> {
-    let mut warnings = Vec::new();
-    let (train_idx, test_idx) = split(data.len(), meta, cfg, &mut warnings)?;
-    let owned_train;
-    let train: &Measurements = if train_idx.len() == data.len() {
-        data
-    } else {
-        owned_train = data.subset(&train_idx);
-        &owned_train
+    flow(robot, params, &LogInput { data, meta }, cfg)
+}
+
+/// The one identify flow, whatever was measured: read (the `input`, with the warnings of its
+/// reading) -> split -> check -> frame strategy -> identifiability -> solver -> statistics ->
+/// report. The split, the report and its ending ([`finish`]: judgement, summary, the
+/// `[calibration]` record, the `--drop-outliers` refit through this same flow) are shared; the
+/// kind's steps are the methods of its [`Front`].
+pub(crate) fn flow<F: Front>(
+    robot: &Robot,
+    params: &ParamSet,
+    input: &F,
+    cfg: &Config,
+) -> Result<Identified> {
+    let meta = input.meta();
+    let mut warnings = input.read_warnings();
+    let (train, test) = split(input.rows(), meta, cfg, &mut warnings)?;
+    let rows = input.take(&train, &test);
+    input.check(&rows, robot, &train, &test)?;
+    let placed = input.frame(&rows, robot, params, cfg, &train, &mut warnings)?;
+    let from = Provenance {
+        source: &meta.source,
+        planes: input.planes_source(),
+        split: SplitRecord {
+            log_rows: input.rows(),
+            set_column: meta.sets.is_some(),
+            train: cfg.train,
+            seed: cfg.seed,
+        },
+        train: &train,
+        test: &test,
     };
-    let test = (!test_idx.is_empty()).then(|| data.subset(&test_idx));
-    check_data(train, meta, &train_idx, robot)?;
-    if let Some(t) = &test {
-        for (k, &i) in test_idx.iter().enumerate() {
-            if !(t.joints(k).iter().all(|v| v.is_finite())
-                && t.position(k).iter().all(|v| v.is_finite()))
-            {
-                return Err(Error::input(
-                    meta.at(i),
-                    "a joint or measured value is not a finite number",
-                ));
+    // Identifiability, solver and statistics; the fit goes to the shared back half.
+    input.fit(
+        &rows,
+        placed,
+        robot,
+        params,
+        cfg,
+        &train,
+        warnings,
+        &mut |fitted, outliers, cfg| {
+            finish(robot, fitted, &cfg.robust, &from, outliers, |keep, sets| {
+                let again = Config {
+                    train: None,
+                    robust: RobustOptions {
+                        drop_outliers: false,
+                        ..cfg.robust
+                    },
+                    ..cfg.clone()
+                };
+                input.refit(robot, params, keep, sets, &again)
+            })
+        },
+    )
+}
+
+/// Where a measurement kind's fit goes: the shared back half of [`flow`], given the fit, the
+/// outliers found (block indices into the training rows) and the configuration a refit without
+/// them starts from.
+pub(crate) type Back<'b> =
+    &'b mut dyn FnMut(Fitted, &[robust::Outlier], &Config) -> Result<Identified>;
+
+/// One measurement kind's steps of the [`flow`]: a point or pose log ([`LogInput`]), probe touches
+/// ([`super::touches::TouchInput`]). A new kind that is not a tool-frame quantity implements it.
+pub(crate) trait Front {
+    /// The training and the held-out measurements, after the split.
+    type Rows<'s>
+    where
+        Self: 's;
+    /// What the frame strategy placed: the start robot, the free parameters and the frame's
+    /// unknowns.
+    type Placed;
+    /// Rows in the log.
+    fn rows(&self) -> usize;
+    /// Where they came from.
+    fn meta(&self) -> &LogMeta;
+    /// The plane file of a touch log.
+    fn planes_source(&self) -> Option<&str> {
+        None
+    }
+    /// Warnings of the reading (before the split's).
+    fn read_warnings(&self) -> Vec<String> {
+        Vec::new()
+    }
+    /// The training rows `train` and the held-out rows `test`.
+    fn take<'s>(&'s self, train: &[usize], test: &[usize]) -> Self::Rows<'s>;
+    /// Check the data before any model is fitted.
+    fn check(
+        &self,
+        rows: &Self::Rows<'_>,
+        robot: &Robot,
+        train: &[usize],
+        test: &[usize],
+    ) -> Result<()>;
+    /// The frame strategy: place the measurement frame and choose the free parameters.
+    fn frame(
+        &self,
+        rows: &Self::Rows<'_>,
+        robot: &Robot,
+        params: &ParamSet,
+        cfg: &Config,
+        train: &[usize],
+        warnings: &mut Vec<String>,
+    ) -> Result<Self::Placed>;
+    /// Identifiability, the solver and the statistics; the fit goes to `back`.
+    #[allow(clippy::too_many_arguments)]
+    fn fit(
+        &self,
+        rows: &Self::Rows<'_>,
+        placed: Self::Placed,
+        robot: &Robot,
+        params: &ParamSet,
+        cfg: &Config,
+        train: &[usize],
+        warnings: Vec<String>,
+        back: Back<'_>,
+    ) -> Result<Identified>;
+    /// The same identification ([`flow`]) on the rows `keep` labelled `sets` (the refit without
+    /// outliers).
+    fn refit(
+        &self,
+        robot: &Robot,
+        params: &ParamSet,
+        keep: &[usize],
+        sets: Vec<Split>,
+        cfg: &Config,
+    ) -> Result<Identified>;
+}
+
+/// A point or pose log as a [`Front`] of the [`flow`].
+pub(crate) struct LogInput<'a> {
+    /// Its measurements.
+    pub(crate) data: &'a Measurements,
+    /// Its rows.
+    pub(crate) meta: &'a LogMeta,
+}
+
+/// A log's training rows (the log itself when every row trains) and held-out rows.
+pub(crate) struct LogRows<'s> {
+    train: std::borrow::Cow<'s, Measurements>,
+    test: Option<Measurements>,
+}
+
+/// A log's placed frame: the start robot with its base placed, the start's sum of squared
+/// position errors, and the free parameters of the base mode.
+pub(crate) struct LogFrame {
+    start: Robot,
+    sp_start: f64,
+    set: ParamSet,
+}
+
+impl Front for LogInput<'_> {
+    type Rows<'s>
+        = LogRows<'s>
+    where
+        Self: 's;
+    type Placed = LogFrame;
+    fn rows(&self) -> usize {
+        self.data.len()
+    }
+    fn meta(&self) -> &LogMeta {
+        self.meta
+    }
+    fn take<'s>(&'s self, train: &[usize], test: &[usize]) -> LogRows<'s> {
+        let data = self.data;
+        LogRows {
+            train: if train.len() == data.len() {
+                std::borrow::Cow::Borrowed(data)
+            } else {
+                std::borrow::Cow::Owned(data.subset(train))
+            },
+            test: (!test.is_empty()).then(|| data.subset(test)),
+        }
+    }
+    fn check(
+        &self,
+        rows: &LogRows<'_>,
+        robot: &Robot,
+        train: &[usize],
+        test: &[usize],
+    ) -> Result<()> {
+        let meta = self.meta;
+        check_data(&rows.train, meta, train, robot)?;
+        if let Some(t) = &rows.test {
+            for (k, &i) in test.iter().enumerate() {
+                if !(t.joints(k).iter().all(|v| v.is_finite())
+                    && t.position(k).iter().all(|v| v.is_finite()))
+                {
+                    return Err(Error::input(
+                        meta.at(i),
+                        "a joint or measured value is not a finite number",
+                    ));
+                }
             }
         }
+        Ok(())
     }
-    let (start, sp_start) = place_base(robot, train, meta, &train_idx, cfg.base)?;
-    let u = robot.units;
-    let weight = cfg.orientation_weight.unwrap_or_else(|| robot.reach());
-    // The effective parameter set for the base mode.
-    let (_, all_params) = robot.compile();
-    let (mut set, note) = cfg.base.free_parameters(robot, params);
-    warnings.extend(note);
-    if set.is_empty() {
-        return Err(Error::Usage("no free parameters to identify".into()));
-    }
-    let ladder = if cfg.auto_model {
-        let tmeta = meta.subset(&train_idx);
-        let none = |_: usize, _: usize, _: &str| {};
-        let progress: super::ladder::Progress = match &cfg.progress {
-            Some(p) => p.0.as_ref(),
-            None => &none,
-        };
-        Some(super::ladder::climb(
-            robot,
-            &set,
-            train,
-            &tmeta,
-            cfg.cv.unwrap_or(5),
-            cfg,
-            weight,
-            progress,
-        )?)
-    } else {
-        None
-    };
-    // With --model auto, the chosen rung's terms are fitted and written.
-    let chosen_cfg;
-    let cfg = match &ladder {
-        Some((_, spec)) if !spec.is_geometric() => {
-            let em = crate::model::ErrorModel::for_data(robot, spec, train)?;
-            set.params
-                .retain(|p| !matches!(p.group, ParamGroup::Term(_)));
-            set.params.extend(em.params());
-            chosen_cfg = Config {
-                model: Some(em),
-                ..cfg.clone()
-            };
-            &chosen_cfg
+    fn frame(
+        &self,
+        rows: &LogRows<'_>,
+        robot: &Robot,
+        params: &ParamSet,
+        cfg: &Config,
+        train: &[usize],
+        warnings: &mut Vec<String>,
+    ) -> Result<LogFrame> {
+        let (start, sp_start) = place_base(robot, &rows.train, self.meta, train, cfg.base)?;
+        // The effective parameter set for the base mode.
+        let (set, note) = cfg.base.free_parameters(robot, params);
+        warnings.extend(note);
+        if set.is_empty() {
+            return Err(Error::Usage("no free parameters to identify".into()));
         }
-        _ => cfg,
-    };
-    let result = fit(&start, &set, train, weight, cfg, &meta.source)?;
-    let cv = match cfg.cv {
-        _ if ladder.is_some() => ladder.as_ref().map(|l| l.0.rungs[l.0.chosen].cv.clone()),
-        Some(k) => {
-            let spec = super::cv::ModelFitter {
+        Ok(LogFrame {
+            start,
+            sp_start,
+            set,
+        })
+    }
+    fn refit(
+        &self,
+        robot: &Robot,
+        params: &ParamSet,
+        keep: &[usize],
+        sets: Vec<Split>,
+        cfg: &Config,
+    ) -> Result<Identified> {
+        let mut meta = self.meta.subset(keep);
+        meta.sets = Some(sets);
+        identify(robot, params, &self.data.subset(keep), &meta, cfg)
+    }
+    fn fit(
+        &self,
+        rows: &LogRows<'_>,
+        placed: LogFrame,
+        robot: &Robot,
+        params: &ParamSet,
+        cfg: &Config,
+        train_idx: &[usize],
+        mut warnings: Vec<String>,
+        back: Back<'_>,
+    ) -> Result<Identified> {
+        let meta = self.meta;
+        let train: &Measurements = &rows.train;
+        let test = &rows.test;
+        let LogFrame {
+            start,
+            sp_start,
+            mut set,
+        } = placed;
+        let u = robot.units;
+        let weight = cfg.orientation_weight.unwrap_or_else(|| robot.reach());
+        let (_, all_params) = robot.compile();
+        let ladder = if cfg.auto_model {
+            let tmeta = meta.subset(train_idx);
+            let none = |_: usize, _: usize, _: &str| {};
+            let progress: super::ladder::Progress = match &cfg.progress {
+                Some(p) => p.0.as_ref(),
+                None => &none,
+            };
+            Some(super::ladder::climb(
                 robot,
-                set: &set,
+                &set,
+                train,
+                &tmeta,
+                cfg.cv.unwrap_or(5),
                 cfg,
                 weight,
-                terms: cfg.model.as_ref().map(|m| m.spec.clone()),
-                keep: Some(result.identified.names()),
-                exclude: Vec::new(),
-            };
-            let tmeta = meta.subset(&train_idx);
-            Some(super::cv::cross_validate(
-                &spec, train, &tmeta, k, cfg, robot,
+                progress,
             )?)
-        }
-        None => None,
-    };
-    let sol = &result.solution;
-    // Errors before and after.
-    let m = train.len();
-    let (sp0, sr0, sp1, sr1) = if train.has_orientation() {
-        let (sp0, sr0) = error_sums(&start.chain(), train);
-        let (sp1, sr1) = match result.model {
-            Some(_) => error_sums_of(&result.kinematics(), train),
-            None => error_sums(&result.chain, train),
-        };
-        (sp0, sr0, sp1, sr1)
-    } else {
-        // Without orientation rows the residuals are the position errors: the start's sum is the
-        // registration's, and a plain fit's normal equations hold the answer's (a robust fit's
-        // hold the weighted sum of squares).
-        let sp1 = if result.model.is_some() {
-            error_sums_of(&result.kinematics(), train).0
-        } else if result.robust.is_none() {
-            sol.normal.ssr
         } else {
-            error_sums(&result.chain, train).0
+            None
         };
-        (sp_start, 0.0, sp1, 0.0)
-    };
-    let rms = |s: f64| (s / m as f64).sqrt();
-    let is_pose = train.has_orientation();
-    let (cond, obs) = diagnostics(&sol.normal, m);
-    // Standard deviations.
-    let k = result.identified.len();
-    // Residual rows and sum of squares of the measurements alone (without ridge prior rows).
-    let (rows, ssr) = match &result.model {
-        Some(_) => (
-            m * train.rows_per_measurement(),
-            sp1 + sr1 * weight * weight,
-        ),
-        None => (sol.normal.rows, sol.normal.ssr),
-    };
-    let sigma2 = if rows > k {
-        ssr / (rows - k) as f64
-    } else {
-        f64::NAN
-    };
-    let inv = inverse_normal(&sol.normal);
-    let calib_robot_vals = robot.with_chain_values(&result.chain);
-    let (element_set, term_count) = match &result.model {
-        Some(_) => {
-            let (e, t) = crate::model::problem::split(&result.identified);
-            (
-                result.identified.subset(&(0..e.len()).collect::<Vec<_>>()),
-                t.len(),
+        // With --model auto, the chosen rung's terms are fitted and written.
+        let chosen_cfg;
+        let cfg = match &ladder {
+            Some((_, spec)) if !spec.is_geometric() => {
+                let em = crate::model::ErrorModel::for_data(robot, spec, train)?;
+                set.params
+                    .retain(|p| !matches!(p.group, ParamGroup::Term(_)));
+                set.params.extend(em.params());
+                chosen_cfg = Config {
+                    model: Some(em),
+                    ..cfg.clone()
+                };
+                &chosen_cfg
+            }
+            _ => cfg,
+        };
+        let result = fit(&start, &set, train, weight, cfg, &meta.source)?;
+        let cv = match cfg.cv {
+            _ if ladder.is_some() => ladder.as_ref().map(|l| l.0.rungs[l.0.chosen].cv.clone()),
+            Some(k) => {
+                let spec = super::cv::ModelFitter {
+                    robot,
+                    set: &set,
+                    cfg,
+                    weight,
+                    terms: cfg.model.as_ref().map(|m| m.spec.clone()),
+                    keep: Some(result.identified.names()),
+                    exclude: Vec::new(),
+                };
+                let tmeta = meta.subset(train_idx);
+                Some(super::cv::cross_validate(
+                    &spec, train, &tmeta, k, cfg, robot,
+                )?)
+            }
+            None => None,
+        };
+        let sol = &result.solution;
+        // Errors before and after.
+        let m = train.len();
+        let (sp0, sr0, sp1, sr1) = if train.has_orientation() {
+            let (sp0, sr0) = error_sums(&start.chain(), train);
+            let (sp1, sr1) = match result.model {
+                Some(_) => error_sums_of(&result.kinematics(), train),
+                None => error_sums(&result.chain, train),
+            };
+            (sp0, sr0, sp1, sr1)
+        } else {
+            // Without orientation rows the residuals are the position errors: the start's sum is the
+            // registration's, and a plain fit's normal equations hold the answer's (a robust fit's
+            // hold the weighted sum of squares).
+            let sp1 = if result.model.is_some() {
+                error_sums_of(&result.kinematics(), train).0
+            } else if result.robust.is_none() {
+                sol.normal.ssr
+            } else {
+                error_sums(&result.chain, train).0
+            };
+            (sp_start, 0.0, sp1, 0.0)
+        };
+        let rms = |s: f64| (s / m as f64).sqrt();
+        let is_pose = train.has_orientation();
+        let (cond, obs) = diagnostics(&sol.normal, m);
+        // Standard deviations.
+        let k = result.identified.len();
+        // Residual rows and sum of squares of the measurements alone (without ridge prior rows).
+        let (rows, ssr) = match &result.model {
+            Some(_) => (
+                m * train.rows_per_measurement(),
+                sp1 + sr1 * weight * weight,
+            ),
+            None => (sol.normal.rows, sol.normal.ssr),
+        };
+        let sigma2 = if rows > k {
+            ssr / (rows - k) as f64
+        } else {
+            f64::NAN
+        };
+        let inv = inverse_normal(&sol.normal);
+        let calib_robot_vals = robot.with_chain_values(&result.chain);
+        let (element_set, term_count) = match &result.model {
+            Some(_) => {
+                let (e, t) = crate::model::problem::split(&result.identified);
+                (
+                    result.identified.subset(&(0..e.len()).collect::<Vec<_>>()),
+                    t.len(),
+                )
+            }
+            None => (result.identified.clone(), 0),
+        };
+        let mut parameters =
+            ParameterEstimate::list(robot, &calib_robot_vals, &element_set, inv.as_ref(), sigma2);
+        if let Some(fitted) = &result.model {
+            let ne = element_set.len();
+            for (k, p) in result.identified.params[ne..ne + term_count]
+                .iter()
+                .enumerate()
+            {
+                let t = &fitted.terms[p.element];
+                let start_coef = cfg.model.as_ref().map_or(0.0, |m| m.coef[p.element]);
+                let std = inv
+                    .as_ref()
+                    .map_or(f64::NAN, |c| (sigma2 * c[(ne + k, ne + k)]).max(0.0).sqrt());
+                parameters.push(ParameterEstimate {
+                    name: t.name.clone(),
+                    nominal: u.to_file(t.quantity, start_coef),
+                    error: u.to_file(t.quantity, fitted.coef[p.element] - start_coef),
+                    std: u.to_file(t.quantity, std),
+                });
+            }
+        }
+        let correlated: Vec<Correlation> = match &inv {
+            Some(c) => identifiability::correlated_pairs(
+                c,
+                &result.identified.names(),
+                cfg.correlation_threshold,
             )
-        }
-        None => (result.identified.clone(), 0),
-    };
-    let mut parameters =
-        ParameterEstimate::list(robot, &calib_robot_vals, &element_set, inv.as_ref(), sigma2);
-    if let Some(fitted) = &result.model {
-        let ne = element_set.len();
-        for (k, p) in result.identified.params[ne..ne + term_count]
+            .into_iter()
+            .map(|(a, b, r)| Correlation { a, b, r })
+            .collect(),
+            None => Vec::new(),
+        };
+        // Map coefficients trade off with their neighbours and with joint offsets by construction;
+        // say so once, not pair by pair.
+        let is_term = |n: &str| {
+            result
+                .identified
+                .params
+                .iter()
+                .any(|p| p.name == n && matches!(p.group, ParamGroup::Term(_)))
+        };
+        let term_pairs = correlated
             .iter()
-            .enumerate()
-        {
-            let t = &fitted.terms[p.element];
-            let start_coef = cfg.model.as_ref().map_or(0.0, |m| m.coef[p.element]);
-            let std = inv
-                .as_ref()
-                .map_or(f64::NAN, |c| (sigma2 * c[(ne + k, ne + k)]).max(0.0).sqrt());
-            parameters.push(ParameterEstimate {
-                name: t.name.clone(),
-                nominal: u.to_file(t.quantity, start_coef),
-                error: u.to_file(t.quantity, fitted.coef[p.element] - start_coef),
-                std: u.to_file(t.quantity, std),
-            });
-        }
-    }
-    let correlated: Vec<Correlation> = match &inv {
-        Some(c) => identifiability::correlated_pairs(
-            c,
-            &result.identified.names(),
-            cfg.correlation_threshold,
-        )
-        .into_iter()
-        .map(|(a, b, r)| Correlation { a, b, r })
-        .collect(),
-        None => Vec::new(),
-    };
-    // Map coefficients trade off with their neighbours and with joint offsets by construction;
-    // say so once, not pair by pair.
-    let is_term = |n: &str| {
-        result
-            .identified
-            .params
-            .iter()
-            .any(|p| p.name == n && matches!(p.group, ParamGroup::Term(_)))
-    };
-    let term_pairs = correlated
-        .iter()
-        .filter(|c| is_term(&c.a) || is_term(&c.b))
-        .count();
-    if term_pairs > 0 {
-        warnings.push(format!(
+            .filter(|c| is_term(&c.a) || is_term(&c.b))
+            .count();
+        if term_pairs > 0 {
+            warnings.push(format!(
             "{term_pairs} correlated pairs (above {}) involve term coefficients (listed in the report's 'correlated'): the model they form together is determined better than each coefficient",
             cfg.correlation_threshold
         ));
-    }
-    for c in correlated
-        .iter()
-        .filter(|c| !(is_term(&c.a) || is_term(&c.b)))
-    {
-        warnings.push(format!(
+        }
+        for c in correlated
+            .iter()
+            .filter(|c| !(is_term(&c.a) || is_term(&c.b)))
+        {
+            warnings.push(format!(
             "{} and {} are correlated ({:.4}): their estimates trade off against each other; add configurations that move them differently or hold one with --params",
             c.a, c.b, c.r
         ));
-    }
-    let start_chain = start.chain();
-    let joints: Vec<&[f64]> = (0..m).map(|i| train.joints(i)).collect();
-    // The chain's own parameters; error-model coefficients are not chain elements.
-    let geometric = ParamSet {
-        params: (result.identified.params.iter())
-            .filter(|p| !matches!(p.group, crate::robot::ParamGroup::Term(_)))
-            .cloned()
-            .collect(),
-    };
-    // The outliers' rows only (not a copy of every training row's line and id).
-    let outlier_meta = meta.subset(
-        &result
+        }
+        let start_chain = start.chain();
+        let joints: Vec<&[f64]> = (0..m).map(|i| train.joints(i)).collect();
+        // The chain's own parameters; error-model coefficients are not chain elements.
+        let geometric = ParamSet {
+            params: (result.identified.params.iter())
+                .filter(|p| !matches!(p.group, crate::robot::ParamGroup::Term(_)))
+                .cloned()
+                .collect(),
+        };
+        // The outliers' rows only (not a copy of every training row's line and id).
+        let outlier_meta = meta.subset(
+            &result
+                .outliers
+                .iter()
+                .map(|o| train_idx[o.block])
+                .collect::<Vec<_>>(),
+        );
+        let renumbered: Vec<robust::Outlier> = result
             .outliers
             .iter()
-            .map(|o| train_idx[o.block])
-            .collect::<Vec<_>>(),
-    );
-    let renumbered: Vec<robust::Outlier> = result
-        .outliers
-        .iter()
-        .enumerate()
-        .map(|(k, o)| robust::Outlier { block: k, ..*o })
-        .collect();
-    let ending = Ending {
-        stop: sol.stop,
-        norms_start: &result.norms_start,
-        norms: &result.norms,
-        robust_fit: result.robust,
-        rms: (rms(sp0), rms(sp1)),
-        start: &start_chain,
-        chain: &result.chain,
-        elements: &geometric.elements(),
-        names: &geometric.names(),
-        joints: &joints,
-        outliers: &renumbered,
-        lines: &outlier_meta.lines,
-        ids: outlier_meta.ids.as_deref(),
-    };
-    // Pushed after the judgement's warnings.
-    let mut late_warnings = Vec::new();
-    if let Some(s) = result.search.as_ref().filter(|s| !s.on_bound.is_empty()) {
-        late_warnings.push(format!(
+            .enumerate()
+            .map(|(k, o)| robust::Outlier { block: k, ..*o })
+            .collect();
+        let ending = Ending {
+            stop: sol.stop,
+            norms_start: &result.norms_start,
+            norms: &result.norms,
+            robust_fit: result.robust,
+            rms: (rms(sp0), rms(sp1)),
+            start: &start_chain,
+            chain: &result.chain,
+            elements: &geometric.elements(),
+            names: &geometric.names(),
+            joints: &joints,
+            outliers: &renumbered,
+            lines: &outlier_meta.lines,
+            ids: outlier_meta.ids.as_deref(),
+        };
+        // Pushed after the judgement's warnings.
+        let mut late_warnings = Vec::new();
+        if let Some(s) = result.search.as_ref().filter(|s| !s.on_bound.is_empty()) {
+            late_warnings.push(format!(
             "the search ended on the edge of its box for {}: the true values may lie outside; widen --bounds (now +-{} {}, +-{} {})",
             s.on_bound.join(", "),
             s.bounds[0],
@@ -855,142 +1080,113 @@ pub fn identify(
             s.bounds[1],
             u.angle.name()
         ));
-    }
-    // Held-out errors.
-    let test_fit = test.as_ref().map(|t| {
-        let (b, br) = rms_errors(&start.chain(), t);
-        let (a, ar) = rms_errors_of(&result.kinematics(), t);
-        TestFit {
-            count: t.len(),
-            rms_before: u.len_out(b),
-            rms_after: u.len_out(a),
-            rms_rotation_before: br.map(|v| u.ang_out(v)),
-            rms_rotation_after: ar.map(|v| u.ang_out(v)),
         }
-    });
-    // Comparison with a fuller set.
-    let comparison = match &cfg.compare_with {
-        Some(full) if full.names() != params.names() => {
-            let mut fset = full.clone();
-            match cfg.base {
-                BaseMode::Identify => {
-                    let names = fset.names();
-                    fset = ParamSet {
-                        params: all_params
-                            .iter()
-                            .filter(|p| names.contains(&p.name) || p.group == ParamGroup::Base)
-                            .cloned()
-                            .collect(),
-                    };
-                }
-                _ => fset.params.retain(|p| p.group != ParamGroup::Base),
+        // Held-out errors.
+        let test_fit = test.as_ref().map(|t| {
+            let (b, br) = rms_errors(&start.chain(), t);
+            let (a, ar) = rms_errors_of(&result.kinematics(), t);
+            TestFit {
+                count: t.len(),
+                rms_before: u.len_out(b),
+                rms_after: u.len_out(a),
+                rms_rotation_before: br.map(|v| u.ang_out(v)),
+                rms_rotation_after: ar.map(|v| u.ang_out(v)),
             }
-            let fcfg = Config {
-                solver: cfg.solver.for_comparison(),
-                ..cfg.clone()
-            };
-            let fr = fit(&start, &fset, train, weight, &fcfg, &meta.source)?;
-            let (fsp, _) = error_sums_of(&fr.kinematics(), train);
-            Some(Comparison {
-                full_parameters: fr.identified.len(),
-                full_rms_after: u.len_out(rms(fsp)),
-                full_test_rms_after: test
-                    .as_ref()
-                    .map(|t| u.len_out(rms_errors_of(&fr.kinematics(), t).0)),
-                full_explained: if sp0 > 0.0 { 1.0 - fsp / sp0 } else { 1.0 },
-                explained: if sp0 > 0.0 { 1.0 - sp1 / sp0 } else { 1.0 },
-            })
-        }
-        _ => None,
-    };
-    if result.model.is_none() && robot.model.as_ref().is_some_and(|m| m.ranges.is_some()) {
-        late_warnings.push(format!(
+        });
+        // Comparison with a fuller set.
+        let comparison = match &cfg.compare_with {
+            Some(full) if full.names() != params.names() => {
+                let mut fset = full.clone();
+                match cfg.base {
+                    BaseMode::Identify => {
+                        let names = fset.names();
+                        fset = ParamSet {
+                            params: all_params
+                                .iter()
+                                .filter(|p| names.contains(&p.name) || p.group == ParamGroup::Base)
+                                .cloned()
+                                .collect(),
+                        };
+                    }
+                    _ => fset.params.retain(|p| p.group != ParamGroup::Base),
+                }
+                let fcfg = Config {
+                    solver: cfg.solver.for_comparison(),
+                    ..cfg.clone()
+                };
+                let fr = fit(&start, &fset, train, weight, &fcfg, &meta.source)?;
+                let (fsp, _) = error_sums_of(&fr.kinematics(), train);
+                Some(Comparison {
+                    full_parameters: fr.identified.len(),
+                    full_rms_after: u.len_out(rms(fsp)),
+                    full_test_rms_after: test
+                        .as_ref()
+                        .map(|t| u.len_out(rms_errors_of(&fr.kinematics(), t).0)),
+                    full_explained: if sp0 > 0.0 { 1.0 - fsp / sp0 } else { 1.0 },
+                    explained: if sp0 > 0.0 { 1.0 - sp1 / sp0 } else { 1.0 },
+                })
+            }
+            _ => None,
+        };
+        if result.model.is_none() && robot.model.as_ref().is_some_and(|m| m.ranges.is_some()) {
+            late_warnings.push(format!(
             "{} carries fitted non-geometric terms; this geometric fit did not use them and the calibrated file leaves them out (give --model to refit them)",
             robot.path
         ));
-    }
-    let mut calibrated = calib_robot_vals;
-    match &result.model {
-        Some(fitted) => calibrated.model = Some(crate::model::record::record_of(robot, fitted)),
-        None => {
-            if robot.model.as_ref().is_some_and(|m| m.ranges.is_some()) {
-                calibrated.model = robot
-                    .model
-                    .clone()
-                    .map(|m| crate::model::record::ModelRecord {
-                        ranges: None,
-                        coefficients: Default::default(),
-                        ..m
-                    });
+        }
+        let mut calibrated = calib_robot_vals;
+        match &result.model {
+            Some(fitted) => calibrated.model = Some(crate::model::record::record_of(robot, fitted)),
+            None => {
+                if robot.model.as_ref().is_some_and(|m| m.ranges.is_some()) {
+                    calibrated.model =
+                        robot
+                            .model
+                            .clone()
+                            .map(|m| crate::model::record::ModelRecord {
+                                ranges: None,
+                                coefficients: Default::default(),
+                                ..m
+                            });
+                }
             }
         }
+        let fitted = Fitted {
+            measure: train.kind(),
+            solver: cfg.solver,
+            frame: FrameStrategy::Base(cfg.base),
+            ending,
+            iterations: sol.iterations,
+            parameters,
+            unidentifiable: result.unidentifiable.clone(),
+            fit: Fit {
+                count: m,
+                rms_before: u.len_out(rms(sp0)),
+                rms_after: u.len_out(rms(sp1)),
+                condition_number: cond,
+                rms_rotation_before: is_pose.then(|| u.ang_out(rms(sr0))),
+                rms_rotation_after: is_pose.then(|| u.ang_out(rms(sr1))),
+                equations: rows,
+                unknowns: k,
+            },
+            test: test_fit,
+            orientation_weight: is_pose.then(|| u.len_out(weight)),
+            convergence: result.convergence.clone(),
+            observability: obs,
+            correlated,
+            warnings,
+            late_warnings,
+            comparison,
+            planes: None,
+            search: result.search.clone(),
+            cv,
+            ladder: ladder.map(|l| l.0),
+            calibrated,
+            chain: result.chain.clone(),
+            model: result.model.clone(),
+        };
+        back(fitted, &result.outliers, cfg)
     }
-    let fitted = Fitted {
-        measure: train.kind(),
-        solver: cfg.solver,
-        frame: FrameStrategy::Base(cfg.base),
-        ending,
-        iterations: sol.iterations,
-        parameters,
-        unidentifiable: result.unidentifiable.clone(),
-        fit: Fit {
-            count: m,
-            rms_before: u.len_out(rms(sp0)),
-            rms_after: u.len_out(rms(sp1)),
-            condition_number: cond,
-            rms_rotation_before: is_pose.then(|| u.ang_out(rms(sr0))),
-            rms_rotation_after: is_pose.then(|| u.ang_out(rms(sr1))),
-            equations: rows,
-            unknowns: k,
-        },
-        test: test_fit,
-        orientation_weight: is_pose.then(|| u.len_out(weight)),
-        convergence: result.convergence.clone(),
-        observability: obs,
-        correlated,
-        warnings,
-        late_warnings,
-        comparison,
-        planes: None,
-        search: result.search.clone(),
-        cv,
-        ladder: ladder.map(|l| l.0),
-        calibrated,
-        chain: result.chain.clone(),
-        model: result.model.clone(),
-    };
-    let rows = Provenance {
-        source: &meta.source,
-        planes: None,
-        split: SplitRecord {
-            log_rows: data.len(),
-            set_column: meta.sets.is_some(),
-            train: cfg.train,
-            seed: cfg.seed,
-        },
-        train: &train_idx,
-        test: &test_idx,
-    };
-    finish(
-        robot,
-        fitted,
-        &cfg.robust,
-        &rows,
-        &result.outliers,
-        |keep, sets| {
-            let mut meta2 = meta.subset(keep);
-            meta2.sets = Some(sets);
-            let cfg2 = Config {
-                train: None,
-                robust: RobustOptions {
-                    drop_outliers: false,
-                    ..cfg.robust
-                },
-                ..cfg.clone()
-            };
-            identify(robot, params, &data.subset(keep), &meta2, &cfg2)
-        },
-    )
 }
 
 /// One fit's ending, what [`judge`] reads: the same for every measurement kind.

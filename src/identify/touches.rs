@@ -15,9 +15,10 @@
 //!    and the held-out touches.
 
 use super::pipeline::{self, FrameStrategy, Identified};
-use super::report::{Correlation, Fit, ParameterEstimate, Report, SplitRecord, TestFit};
+use super::report::{Correlation, Fit, ParameterEstimate, Report, TestFit};
 use crate::error::{Error, Location, Result};
 use crate::kinematics::Chain;
+use crate::measure::logs::{LogMeta, Split};
 use crate::measure::planes::linear::{self as planes_linear, PlanesLinearOptions};
 use crate::measure::planes::observe::{self, GaugeKind};
 use crate::measure::planes::problem::{NormalSpec, OffsetSpec, PlaneModel, PlaneProblem};
@@ -26,64 +27,11 @@ use crate::measure::planes::{check_touches, Planes, Touches};
 use crate::measure::MeasureKind;
 use crate::params::ParamSet;
 use crate::robot::Robot;
-use crate::solve::lm::{self, inverse_normal, LmOptions};
-use crate::solve::robust::{self, Loss, RobustOptions};
+use crate::solve::lm::{self, inverse_normal};
+use crate::solve::robust::{self, Loss};
 use crate::solve::solver::SolverKind;
 use crate::solve::{identifiability, normal_equations};
 use serde::Serialize;
-
-/// Settings of [`identify_planes`].
-#[derive(Debug, Clone)]
-pub struct PlanesConfig {
-    /// `lm` or `linear`.
-    pub solver: SolverKind,
-    /// Levenberg-Marquardt settings.
-    pub lm: LmOptions,
-    /// Linear-model settings.
-    pub linear: PlanesLinearOptions,
-    /// Fraction of the touches to fit when the log has no `set` column (`None`: all).
-    pub train: Option<f64>,
-    /// Seed of the random split.
-    pub seed: u64,
-    /// The loss, its scale and whether to refit without outliers (lm only).
-    pub robust: RobustOptions,
-    /// Correlation above which a pair of estimates is warned about.
-    pub correlation_threshold: f64,
-}
-
-impl PlanesConfig {
-    /// The touch settings of an identification configuration: its solver, lm settings, ridge
-    /// (as eq. 17's alpha of the plane models), split, loss and correlation threshold. The one place a
-    /// [`pipeline::Config`] becomes a [`PlanesConfig`].
-    pub fn from_config(cfg: &pipeline::Config) -> PlanesConfig {
-        PlanesConfig {
-            solver: cfg.solver,
-            lm: cfg.options.lm,
-            linear: PlanesLinearOptions {
-                ridge: cfg.options.linear.ridge.unwrap_or(0.0),
-                ..PlanesLinearOptions::default()
-            },
-            train: cfg.train,
-            seed: cfg.seed,
-            robust: cfg.robust,
-            correlation_threshold: cfg.correlation_threshold,
-        }
-    }
-}
-
-impl Default for PlanesConfig {
-    fn default() -> Self {
-        PlanesConfig {
-            solver: SolverKind::Lm,
-            lm: LmOptions::default(),
-            linear: PlanesLinearOptions::default(),
-            train: None,
-            seed: 0,
-            robust: RobustOptions::default(),
-            correlation_threshold: pipeline::Config::default().correlation_threshold,
-        }
-    }
-}
 
 /// Deviations of touches from one plane (robot length units): signed mean, standard deviation,
 /// largest absolute value, RMS.
@@ -180,65 +128,167 @@ fn rms(d: &[f64]) -> f64 {
     (d.iter().map(|v| v * v).sum::<f64>() / d.len().max(1) as f64).sqrt()
 }
 
-/// Identify `robot`'s parameters `params` from probe touches on `planes`.
+/// Identify `robot`'s parameters `params` from probe touches on `planes`: the [`pipeline::flow`]
+/// of a touch log.
 pub fn identify_planes(
     robot: &Robot,
     params: &ParamSet,
     planes: &Planes,
     touches: &Touches,
-    cfg: &PlanesConfig,
+    cfg: &pipeline::Config,
 ) -> Result<Identified> {
-    let u = robot.units;
-    let mut warnings = planes.warnings.clone();
-    warnings.extend(touches.payload_warning());
-    let split_cfg = pipeline::Config {
-        train: cfg.train,
-        seed: cfg.seed,
-        ..pipeline::Config::default()
-    };
-    let meta = &touches.meta;
-    let (train_idx, test_idx) = pipeline::split(touches.len(), meta, &split_cfg, &mut warnings)?;
-    let train = touches.subset(&train_idx);
-    let test = (!test_idx.is_empty()).then(|| touches.subset(&test_idx));
-    let chain0 = robot.chain();
-    let what = if test.is_some() {
-        "the training touches"
-    } else {
-        "the log"
-    };
-    check_touches(&train, planes, &chain0, what)?;
-    if params.is_empty() {
-        return Err(Error::Usage("no free parameters to identify".into()));
+    pipeline::flow(robot, params, &TouchInput { planes, touches }, cfg)
+}
+
+/// A touch log and its plane file as a [`pipeline::Front`] of the [`pipeline::flow`].
+pub(crate) struct TouchInput<'a> {
+    /// The planes.
+    pub(crate) planes: &'a Planes,
+    /// The touches.
+    pub(crate) touches: &'a Touches,
+}
+
+/// The training touches and the held-out ones.
+pub(crate) struct TouchRows {
+    train: Touches,
+    test: Option<Touches>,
+}
+
+/// The frame strategy of touches: the plane unknowns ([`PlaneModel`]), what the touches cannot
+/// see ([`observe::analyse`]), the parameters left free and the scale gauge row over them.
+pub(crate) struct TouchFrame {
+    model: PlaneModel,
+    obs: observe::PlaneObservability,
+    free: ParamSet,
+    gauge: Option<Vec<f64>>,
+}
+
+/// The settings of Zhong and Lewis's plane models in `cfg`: `--ridge` as eq. 17's alpha, and the
+/// update limit.
+fn linear_options(cfg: &pipeline::Config) -> PlanesLinearOptions {
+    PlanesLinearOptions {
+        ridge: cfg.options.linear.ridge.unwrap_or(0.0),
+        max_iterations: cfg.plane_updates,
     }
-    let model = PlaneModel::new(planes, &train, &chain0);
-    if cfg.solver == SolverKind::Linear {
-        planes_linear::check_supported(planes, &model)?;
+}
+
+impl pipeline::Front for TouchInput<'_> {
+    type Rows<'s>
+        = TouchRows
+    where
+        Self: 's;
+    type Placed = TouchFrame;
+    fn rows(&self) -> usize {
+        self.touches.len()
     }
-    let obs = observe::analyse(&chain0, params, planes, &train, &model);
-    if obs.kinds.contains(&GaugeKind::Other) {
-        warnings.push(
-            "some parameters depend on others in ways planes alone cannot separate; see unidentifiable".into(),
-        );
+    fn meta(&self) -> &LogMeta {
+        &self.touches.meta
     }
-    let keep: Vec<usize> = (0..params.len())
-        .filter(|i| !obs.held.contains(i))
-        .collect();
-    let free = params.subset(&keep);
-    if free.is_empty() {
-        return Err(Error::input(
-            Location::file(&meta.source),
-            "the touches identify none of the chosen parameters",
-        ));
+    fn planes_source(&self) -> Option<&str> {
+        Some(&self.planes.source)
     }
-    let elements = free.elements();
-    let ne = elements.len();
-    let gauge: Option<Vec<f64>> = obs
-        .scale
-        .as_ref()
-        .map(|s| keep.iter().map(|&i| s.row[i]).collect());
-    let unknowns = ne + model.dim();
-    if train.len() < unknowns {
-        return Err(Error::input(
+    fn read_warnings(&self) -> Vec<String> {
+        let mut warnings = self.planes.warnings.clone();
+        warnings.extend(self.touches.payload_warning());
+        warnings
+    }
+    fn take(&self, train: &[usize], test: &[usize]) -> TouchRows {
+        TouchRows {
+            train: self.touches.subset(train),
+            test: (!test.is_empty()).then(|| self.touches.subset(test)),
+        }
+    }
+    fn check(&self, rows: &TouchRows, robot: &Robot, _: &[usize], _: &[usize]) -> Result<()> {
+        let what = if rows.test.is_some() {
+            "the training touches"
+        } else {
+            "the log"
+        };
+        check_touches(&rows.train, self.planes, &robot.chain(), what)
+    }
+    fn frame(
+        &self,
+        rows: &TouchRows,
+        robot: &Robot,
+        params: &ParamSet,
+        cfg: &pipeline::Config,
+        _: &[usize],
+        warnings: &mut Vec<String>,
+    ) -> Result<TouchFrame> {
+        let (planes, train) = (self.planes, &rows.train);
+        let chain0 = robot.chain();
+        if params.is_empty() {
+            return Err(Error::Usage("no free parameters to identify".into()));
+        }
+        let model = PlaneModel::new(planes, train, &chain0);
+        if cfg.solver == SolverKind::Linear {
+            planes_linear::check_supported(planes, &model)?;
+        }
+        let obs = observe::analyse(&chain0, params, planes, train, &model);
+        if obs.kinds.contains(&GaugeKind::Other) {
+            warnings.push(
+                "some parameters depend on others in ways planes alone cannot separate; see unidentifiable".into(),
+            );
+        }
+        let keep: Vec<usize> = (0..params.len())
+            .filter(|i| !obs.held.contains(i))
+            .collect();
+        let free = params.subset(&keep);
+        if free.is_empty() {
+            return Err(Error::input(
+                Location::file(&self.touches.meta.source),
+                "the touches identify none of the chosen parameters",
+            ));
+        }
+        let gauge: Option<Vec<f64>> = obs
+            .scale
+            .as_ref()
+            .map(|s| keep.iter().map(|&i| s.row[i]).collect());
+        Ok(TouchFrame {
+            model,
+            obs,
+            free,
+            gauge,
+        })
+    }
+    fn refit(
+        &self,
+        robot: &Robot,
+        params: &ParamSet,
+        keep: &[usize],
+        sets: Vec<Split>,
+        cfg: &pipeline::Config,
+    ) -> Result<Identified> {
+        let mut fewer = self.touches.subset(keep);
+        fewer.meta.sets = Some(sets);
+        identify_planes(robot, params, self.planes, &fewer, cfg)
+    }
+    fn fit(
+        &self,
+        rows: &TouchRows,
+        placed: TouchFrame,
+        robot: &Robot,
+        _: &ParamSet,
+        cfg: &pipeline::Config,
+        _: &[usize],
+        mut warnings: Vec<String>,
+        back: pipeline::Back<'_>,
+    ) -> Result<Identified> {
+        let (planes, train, test) = (self.planes, &rows.train, &rows.test);
+        let meta = &self.touches.meta;
+        let u = robot.units;
+        let chain0 = robot.chain();
+        let TouchFrame {
+            model,
+            obs,
+            free,
+            gauge,
+        } = placed;
+        let elements = free.elements();
+        let ne = elements.len();
+        let unknowns = ne + model.dim();
+        if train.len() < unknowns {
+            return Err(Error::input(
             Location::file(&meta.source),
             format!(
                 "{} training touches for {unknowns} unknowns ({ne} robot and {} plane parameters); touch the planes more often",
@@ -246,224 +296,202 @@ pub fn identify_planes(
                 model.dim()
             ),
         ));
-    }
-    let x0 = {
-        let mut x = vec![0.0; ne];
-        x.extend_from_slice(&model.start);
-        x
-    };
-    // Solve.
-    if cfg.robust.loss != Loss::LeastSquares && cfg.solver != SolverKind::Lm {
-        return Err(Error::Usage(format!(
+        }
+        let x0 = {
+            let mut x = vec![0.0; ne];
+            x.extend_from_slice(&model.start);
+            x
+        };
+        // Solve.
+        if cfg.robust.loss != Loss::LeastSquares && cfg.solver != SolverKind::Lm {
+            return Err(Error::Usage(format!(
             "--loss {} applies to --solver lm with --planes (the linear plane models have no per-touch residuals to weight)",
             cfg.robust.loss.name()
         )));
-    }
-    if let Some((a, b)) = duplicate_touch(&train) {
-        let at = |i: usize| {
-            train
-                .meta
-                .lines
-                .get(i)
-                .map_or(format!("touch {}", i + 1), |l| format!("line {l}"))
-        };
-        let msg = format!(
-            "{} repeats {} (same plane, same joints): a repeated touch adds no information{}",
-            at(b),
-            at(a),
-            if cfg.solver == SolverKind::Linear {
-                ", and the linear plane models difference consecutive touches, so repeats give empty equations that make any answer fit; remove the repeated rows, or use --solver lm"
-            } else {
-                " (it counts twice in the fit); remove the repeated rows if they are copies"
-            }
-        );
-        if cfg.solver == SolverKind::Linear {
-            return Err(Error::input(
-                crate::error::Location::file(&meta.source),
-                msg,
-            ));
         }
-        warnings.push(msg);
-    }
-    let solver = solvers::solver_for(cfg.solver, cfg.lm, cfg.linear, cfg.robust, planes)?;
-    let start = PlaneProblem {
-        chain: &chain0,
-        elements: elements.clone(),
-        model: &model,
-        data: &train,
-        gauge: gauge.clone(),
-    };
-    let solved = solver.solve(&start, &x0)?;
-    let convergence = solver.convergence(&solved);
-    let (stop, iterations) = (solved.solution.stop, solved.solution.iterations);
-    let (x, final_model, robust_fit) = (solved.solution.x, solved.model, solved.robust);
-    let (xk, y) = x.split_at(ne);
-    let chain = chain0.perturbed(&elements, xk);
-    // Normal equations at the answer (gauge row included, so the held scale does not make them
-    // singular), for standard deviations and the condition number.
-    let prob = PlaneProblem {
-        chain: &chain0,
-        elements: elements.clone(),
-        model: &final_model,
-        data: &train,
-        gauge: gauge.clone(),
-    };
-    let normal = normal_equations(&prob, &x);
-    let (dev_after, all_after) =
-        per_plane(&chain0, &elements, &final_model, &train, &x, planes.len());
-    let (dev_before, all_before) = per_plane(&chain0, &elements, &model, &train, &x0, planes.len());
-    let ssr: f64 = all_after.iter().map(|v| v * v).sum();
-    let m = train.len();
-    let sigma2 = if m > unknowns {
-        ssr / (m - unknowns) as f64
-    } else {
-        f64::NAN
-    };
-    let inv = inverse_normal(&normal);
-    let calibrated_vals = robot.with_chain_values(&chain);
-    let parameters = ParameterEstimate::list(robot, &calibrated_vals, &free, inv.as_ref(), sigma2);
-    let mut names = free.names();
-    names.extend(final_model.names.iter().cloned());
-    let correlated: Vec<Correlation> = match &inv {
-        Some(c) => identifiability::correlated_pairs(c, &names, cfg.correlation_threshold)
-            .into_iter()
-            .filter(|(a, b, _)| !a.starts_with("plane.") && !b.starts_with("plane."))
-            .map(|(a, b, r)| Correlation { a, b, r })
-            .collect(),
-        None => Vec::new(),
-    };
-    for c in &correlated {
-        warnings.push(format!(
+        if let Some((a, b)) = duplicate_touch(train) {
+            let at = |i: usize| {
+                train
+                    .meta
+                    .lines
+                    .get(i)
+                    .map_or(format!("touch {}", i + 1), |l| format!("line {l}"))
+            };
+            let msg = format!(
+                "{} repeats {} (same plane, same joints): a repeated touch adds no information{}",
+                at(b),
+                at(a),
+                if cfg.solver == SolverKind::Linear {
+                    ", and the linear plane models difference consecutive touches, so repeats give empty equations that make any answer fit; remove the repeated rows, or use --solver lm"
+                } else {
+                    " (it counts twice in the fit); remove the repeated rows if they are copies"
+                }
+            );
+            if cfg.solver == SolverKind::Linear {
+                return Err(Error::input(
+                    crate::error::Location::file(&meta.source),
+                    msg,
+                ));
+            }
+            warnings.push(msg);
+        }
+        let solver = solvers::solver_for(
+            cfg.solver,
+            cfg.options.lm,
+            linear_options(cfg),
+            cfg.robust,
+            planes,
+        )?;
+        let start = PlaneProblem {
+            chain: &chain0,
+            elements: elements.clone(),
+            model: &model,
+            data: train,
+            gauge: gauge.clone(),
+        };
+        let solved = solver.solve(&start, &x0)?;
+        let convergence = solver.convergence(&solved);
+        let (stop, iterations) = (solved.solution.stop, solved.solution.iterations);
+        let (x, final_model, robust_fit) = (solved.solution.x, solved.model, solved.robust);
+        let (xk, y) = x.split_at(ne);
+        let chain = chain0.perturbed(&elements, xk);
+        // Normal equations at the answer (gauge row included, so the held scale does not make them
+        // singular), for standard deviations and the condition number.
+        let prob = PlaneProblem {
+            chain: &chain0,
+            elements: elements.clone(),
+            model: &final_model,
+            data: train,
+            gauge: gauge.clone(),
+        };
+        let normal = normal_equations(&prob, &x);
+        let (dev_after, all_after) =
+            per_plane(&chain0, &elements, &final_model, train, &x, planes.len());
+        let (dev_before, all_before) =
+            per_plane(&chain0, &elements, &model, train, &x0, planes.len());
+        let ssr: f64 = all_after.iter().map(|v| v * v).sum();
+        let m = train.len();
+        let sigma2 = if m > unknowns {
+            ssr / (m - unknowns) as f64
+        } else {
+            f64::NAN
+        };
+        let inv = inverse_normal(&normal);
+        let calibrated_vals = robot.with_chain_values(&chain);
+        let parameters =
+            ParameterEstimate::list(robot, &calibrated_vals, &free, inv.as_ref(), sigma2);
+        let mut names = free.names();
+        names.extend(final_model.names.iter().cloned());
+        let correlated: Vec<Correlation> = match &inv {
+            Some(c) => identifiability::correlated_pairs(c, &names, cfg.correlation_threshold)
+                .into_iter()
+                .filter(|(a, b, _)| !a.starts_with("plane.") && !b.starts_with("plane."))
+                .map(|(a, b, r)| Correlation { a, b, r })
+                .collect(),
+            None => Vec::new(),
+        };
+        for c in &correlated {
+            warnings.push(format!(
             "{} and {} are correlated ({:.4}): their estimates trade off against each other; touch the planes from more varied configurations or hold one with --params",
             c.a, c.b, c.r
         ));
+        }
+        let abs = |v: &[f64]| v.iter().map(|d| d.abs()).collect::<Vec<f64>>();
+        let (norms_start, norms) = (abs(&all_before), abs(&all_after));
+        let outlier_list =
+            robust::find_outliers(&prob, &x, train.len(), &norms, cfg.robust.loss, &|p, x0| {
+                lm::solve(p, x0, &cfg.options.lm)
+            })?;
+        let joints: Vec<&[f64]> = (0..train.len()).map(|i| train.joints(i)).collect();
+        let names = free.names();
+        let ending = pipeline::Ending {
+            stop,
+            norms_start: &norms_start,
+            norms: &norms,
+            robust_fit,
+            rms: (rms(&all_before), rms(&all_after)),
+            start: &chain0,
+            chain: &chain,
+            elements: &elements,
+            names: &names,
+            joints: &joints,
+            outliers: &outlier_list,
+            lines: &train.meta.lines,
+            ids: train.meta.ids.as_deref(),
+        };
+        let (cond, observability) = pipeline::diagnostics(&normal, m);
+        // Held-out touches.
+        let test_dev = test.as_ref().map(|t| {
+            let b = per_plane(&chain0, &elements, &model, t, &x0, planes.len());
+            let a = per_plane(&chain0, &elements, &final_model, t, &x, planes.len());
+            (b, a)
+        });
+        let lo = |v: f64| u.len_out(v);
+        let plane_reports: Vec<PlaneReport> = planes
+            .planes
+            .iter()
+            .enumerate()
+            .map(|(k, p)| {
+                let (n, o) = final_model.plane(k, y);
+                let td = test_dev.as_ref().filter(|(b, _)| !b.0[k].is_empty());
+                PlaneReport {
+                    label: p.label.clone(),
+                    normal_known: matches!(
+                        final_model.normals[final_model.group[k]],
+                        NormalSpec::Known(_)
+                    ),
+                    offset_known: matches!(final_model.offsets[k], OffsetSpec::Known(_)),
+                    normal: [n.x, n.y, n.z],
+                    offset: lo(o),
+                    before: Deviation::of(&dev_before[k]).scaled(lo),
+                    after: Deviation::of(&dev_after[k]).scaled(lo),
+                    test_before: td.map(|(b, _)| Deviation::of(&b.0[k]).scaled(lo)),
+                    test_after: td.map(|(_, a)| Deviation::of(&a.0[k]).scaled(lo)),
+                }
+            })
+            .collect();
+        let fitted = pipeline::Fitted {
+            measure: MeasureKind::Planes,
+            solver: cfg.solver,
+            frame: FrameStrategy::Planes,
+            ending,
+            iterations,
+            parameters,
+            unidentifiable: obs.unidentifiable.clone(),
+            fit: Fit {
+                count: m,
+                rms_before: lo(rms(&all_before)),
+                rms_after: lo(rms(&all_after)),
+                condition_number: cond,
+                rms_rotation_before: None,
+                rms_rotation_after: None,
+                equations: m,
+                unknowns,
+            },
+            test: test_dev.as_ref().map(|(b, a)| TestFit {
+                count: b.1.len(),
+                rms_before: lo(rms(&b.1)),
+                rms_after: lo(rms(&a.1)),
+                rms_rotation_before: None,
+                rms_rotation_after: None,
+            }),
+            orientation_weight: None,
+            convergence,
+            observability,
+            correlated,
+            warnings,
+            late_warnings: Vec::new(),
+            comparison: None,
+            planes: Some(plane_reports),
+            search: None,
+            cv: None,
+            ladder: None,
+            calibrated: calibrated_vals,
+            chain: chain.clone(),
+            model: None,
+        };
+        back(fitted, &outlier_list, cfg)
     }
-    let abs = |v: &[f64]| v.iter().map(|d| d.abs()).collect::<Vec<f64>>();
-    let (norms_start, norms) = (abs(&all_before), abs(&all_after));
-    let outlier_list =
-        robust::find_outliers(&prob, &x, train.len(), &norms, cfg.robust.loss, &|p, x0| {
-            lm::solve(p, x0, &cfg.lm)
-        })?;
-    let joints: Vec<&[f64]> = (0..train.len()).map(|i| train.joints(i)).collect();
-    let names = free.names();
-    let ending = pipeline::Ending {
-        stop,
-        norms_start: &norms_start,
-        norms: &norms,
-        robust_fit,
-        rms: (rms(&all_before), rms(&all_after)),
-        start: &chain0,
-        chain: &chain,
-        elements: &elements,
-        names: &names,
-        joints: &joints,
-        outliers: &outlier_list,
-        lines: &train.meta.lines,
-        ids: train.meta.ids.as_deref(),
-    };
-    let (cond, observability) = pipeline::diagnostics(&normal, m);
-    // Held-out touches.
-    let test_dev = test.as_ref().map(|t| {
-        let b = per_plane(&chain0, &elements, &model, t, &x0, planes.len());
-        let a = per_plane(&chain0, &elements, &final_model, t, &x, planes.len());
-        (b, a)
-    });
-    let lo = |v: f64| u.len_out(v);
-    let plane_reports: Vec<PlaneReport> = planes
-        .planes
-        .iter()
-        .enumerate()
-        .map(|(k, p)| {
-            let (n, o) = final_model.plane(k, y);
-            let td = test_dev.as_ref().filter(|(b, _)| !b.0[k].is_empty());
-            PlaneReport {
-                label: p.label.clone(),
-                normal_known: matches!(
-                    final_model.normals[final_model.group[k]],
-                    NormalSpec::Known(_)
-                ),
-                offset_known: matches!(final_model.offsets[k], OffsetSpec::Known(_)),
-                normal: [n.x, n.y, n.z],
-                offset: lo(o),
-                before: Deviation::of(&dev_before[k]).scaled(lo),
-                after: Deviation::of(&dev_after[k]).scaled(lo),
-                test_before: td.map(|(b, _)| Deviation::of(&b.0[k]).scaled(lo)),
-                test_after: td.map(|(_, a)| Deviation::of(&a.0[k]).scaled(lo)),
-            }
-        })
-        .collect();
-    let fitted = pipeline::Fitted {
-        measure: MeasureKind::Planes,
-        solver: cfg.solver,
-        frame: FrameStrategy::Planes,
-        ending,
-        iterations,
-        parameters,
-        unidentifiable: obs.unidentifiable.clone(),
-        fit: Fit {
-            count: m,
-            rms_before: lo(rms(&all_before)),
-            rms_after: lo(rms(&all_after)),
-            condition_number: cond,
-            rms_rotation_before: None,
-            rms_rotation_after: None,
-            equations: m,
-            unknowns,
-        },
-        test: test_dev.as_ref().map(|(b, a)| TestFit {
-            count: b.1.len(),
-            rms_before: lo(rms(&b.1)),
-            rms_after: lo(rms(&a.1)),
-            rms_rotation_before: None,
-            rms_rotation_after: None,
-        }),
-        orientation_weight: None,
-        convergence,
-        observability,
-        correlated,
-        warnings,
-        late_warnings: Vec::new(),
-        comparison: None,
-        planes: Some(plane_reports),
-        search: None,
-        cv: None,
-        ladder: None,
-        calibrated: calibrated_vals,
-        chain: chain.clone(),
-        model: None,
-    };
-    let rows = pipeline::Provenance {
-        source: &meta.source,
-        planes: Some(&planes.source),
-        split: SplitRecord {
-            log_rows: touches.len(),
-            set_column: meta.sets.is_some(),
-            train: cfg.train,
-            seed: cfg.seed,
-        },
-        train: &train_idx,
-        test: &test_idx,
-    };
-    pipeline::finish(
-        robot,
-        fitted,
-        &cfg.robust,
-        &rows,
-        &outlier_list,
-        |keep, sets| {
-            let mut fewer = touches.subset(keep);
-            fewer.meta.sets = Some(sets);
-            let cfg2 = PlanesConfig {
-                train: None,
-                robust: RobustOptions {
-                    drop_outliers: false,
-                    ..cfg.robust
-                },
-                ..cfg.clone()
-            };
-            identify_planes(robot, params, planes, &fewer, &cfg2)
-        },
-    )
 }
 
 /// The first pair of touches (earlier, later) on the same plane with the same joints, if any.
@@ -528,17 +556,19 @@ pub(crate) fn plane_summary(r: &Report, robot: &Robot) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::identify::pipeline::Config;
     use crate::measure::planes::tests::{
         assert_scaled, paper_touches, puma, table4_robot, GENERAL, KNOWN, ORIENTED, TABLE4,
     };
     use crate::params;
+    use crate::solve::lm::LmOptions;
     use crate::units::Units;
 
-    fn run_fit(text: &str, truth: &Robot, noise: f64, cfg: &PlanesConfig) -> Identified {
+    fn run_fit(text: &str, truth: &Robot, noise: f64, cfg: &Config) -> Identified {
         run_n(text, truth, 60, noise, cfg)
     }
 
-    fn run_n(text: &str, truth: &Robot, n: usize, noise: f64, cfg: &PlanesConfig) -> Identified {
+    fn run_n(text: &str, truth: &Robot, n: usize, noise: f64, cfg: &Config) -> Identified {
         let r = puma();
         let sel = params::select(&r, None, "test").unwrap();
         let planes = Planes::from_toml_str(text, "p.toml", Units::default()).unwrap();
@@ -557,7 +587,7 @@ mod tests {
     #[test]
     fn lm_with_known_planes_recovers_all_23_parameters() {
         let truth = table4_robot();
-        let o = run_fit(KNOWN, &truth, 0.0, &PlanesConfig::default());
+        let o = run_fit(KNOWN, &truth, 0.0, &Config::default());
         assert!(o.report.converged);
         assert!(held(&o).is_empty(), "{:?}", held(&o));
         assert_eq!(o.report.parameters.len(), 23);
@@ -578,7 +608,7 @@ mod tests {
     #[test]
     fn lm_with_unknown_offsets_holds_scale_and_d1_and_does_not_drift() {
         let truth = table4_robot();
-        let o = run_fit(ORIENTED, &truth, 0.0, &PlanesConfig::default());
+        let o = run_fit(ORIENTED, &truth, 0.0, &Config::default());
         assert!(o.report.converged, "{}", o.summary);
         assert_eq!(held(&o), ["scale", "d1"]);
         let k = o.calibrated.get_param("d4").unwrap() / truth.get_param("d4").unwrap();
@@ -594,7 +624,7 @@ mod tests {
     #[test]
     fn lm_general_model_holds_theta1_too() {
         let truth = table4_robot();
-        let o = run_fit(GENERAL, &truth, 0.0, &PlanesConfig::default());
+        let o = run_fit(GENERAL, &truth, 0.0, &Config::default());
         assert!(o.report.converged, "{}", o.summary);
         assert_eq!(held(&o), ["scale", "theta1", "d1"]);
         let k = o.calibrated.get_param("d4").unwrap() / truth.get_param("d4").unwrap();
@@ -644,10 +674,10 @@ mod tests {
         let truth = table4_robot();
         let noise = 0.01;
         for text in [KNOWN, ORIENTED] {
-            let cfg = PlanesConfig {
+            let cfg = Config {
                 train: Some(2.0 / 3.0),
                 seed: 4,
-                ..PlanesConfig::default()
+                ..Config::default()
             };
             // 60 training touches per plane as in the paper, 30 held out.
             let o = run_n(text, &truth, 90, noise, &cfg);
@@ -665,9 +695,9 @@ mod tests {
     #[test]
     fn linear_solver_through_the_pipeline() {
         let truth = table4_robot();
-        let cfg = PlanesConfig {
+        let cfg = Config {
             solver: SolverKind::Linear,
-            ..PlanesConfig::default()
+            ..Config::default()
         };
         let o = run_fit(KNOWN, &truth, 0.0, &cfg);
         assert!(o.report.converged);
