@@ -31,11 +31,12 @@ fn data(robot: &Robot, n: usize) -> Measured {
         })
         .collect();
     Measured {
-        dof: robot.dof(),
-        q: q.concat(),
-        p,
-        r: None,
-        payload: Vec::new(),
+        measurements: kincal::measure::Measurements::Points(kincal::measure::Points {
+            dof: robot.dof(),
+            q: q.concat(),
+            p,
+            payload: Vec::new(),
+        }),
         meta: LogMeta {
             source: "bench".into(),
             lines: (2..n as u64 + 2).collect(),

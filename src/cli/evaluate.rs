@@ -167,14 +167,14 @@ fn check_plausible(
     let sample = plausibility::sample_of(
         table,
         data.rows().collect(),
-        data.p.clone(),
-        data.r.is_some(),
+        data.positions().to_vec(),
+        data.orientations().is_some(),
     );
     plausibility::check_units(nominal, &sample, format, &table.source, fixed)?;
     let chain = nominal.chain();
     // Every row's forward kinematics on all cores, in row order (the same points on any number).
     let model: Vec<_> = evaluate::in_order(data.len(), |i| chain.fk(data.joints(i)).p);
-    plausibility::check_scale(&model, &data.p, nominal.units, &table.source)
+    plausibility::check_scale(&model, data.positions(), nominal.units, &table.source)
 }
 
 /// The models a point or pose log is evaluated with, the same for `kincal evaluate` and
@@ -268,7 +268,7 @@ pub fn run(a: EvaluateArgs) -> Result<()> {
             let last = calibrated.as_ref().unwrap_or(&nominal);
             let kin = crate::model::record::kinematics(last);
             if let Some(w) = crate::model::compliance::unused_warning(
-                !data.payload.is_empty(),
+                data.measurements.has_payload(),
                 kin.model.as_ref(),
                 &table.source,
             ) {

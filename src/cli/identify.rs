@@ -74,15 +74,6 @@ pub enum LossArg {
     SoftL1,
 }
 
-/// Measurement kinds on the command line.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum MeasureArg {
-    /// Tool points x, y, z (orientation columns, if any, are ignored).
-    Points,
-    /// Tool poses x, y, z, rx, ry, rz.
-    Poses,
-}
-
 /// Arguments of `kincal identify`.
 #[derive(Debug, Args)]
 pub struct IdentifyArgs {
@@ -120,8 +111,8 @@ pub struct IdentifyArgs {
     pub base: BaseArg,
     /// Read the log as points or poses. Default: poses when it has columns rx, ry, rz, else
     /// points.
-    #[arg(long, value_enum)]
-    pub measure: Option<MeasureArg>,
+    #[arg(long, value_parser = super::measure_kinds())]
+    pub measure: Option<MeasureKind>,
     /// For pose logs, how many of the robot's length units one radian of orientation error
     /// counts as. Default: the robot's reach (the sum of its link and tool lengths).
     #[arg(long, value_name = "LENGTH_PER_RAD")]
@@ -695,15 +686,14 @@ fn read_measurements(
 ) -> Result<(Measurements, LogMeta)> {
     let (mut table, kind) = read_log_table_with(input, robot, format)?;
     let read_as = match a.measure {
-        Some(MeasureArg::Points) => MeasureKind::Points,
-        Some(MeasureArg::Poses) => {
-            if kind != MeasureKind::Poses {
-                return Err(Error::input(
+        Some(want) => {
+            kind.read_as(want).map_err(|lacks| {
+                Error::input(
                     crate::Location::line(&table.source, 1),
-                    "--measure poses needs columns rx, ry, rz besides x, y, z",
-                ));
-            }
-            MeasureKind::Poses
+                    format!("--measure {} needs {lacks}", want.value()),
+                )
+            })?;
+            want
         }
         None => kind,
     };

@@ -143,6 +143,18 @@ pub(crate) fn file_arg(s: &str) -> std::result::Result<std::path::PathBuf, Strin
     }
 }
 
+/// The `--measure` values: the library's [`crate::measure::MeasureKind::LOGS`], each with its
+/// help ([`crate::measure::MeasureKind::about`]), so a new kind needs no value here.
+pub(crate) fn measure_kinds(
+) -> impl clap::builder::TypedValueParser<Value = crate::measure::MeasureKind> {
+    use crate::measure::MeasureKind;
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(
+        MeasureKind::LOGS.map(|k| clap::builder::PossibleValue::new(k.value()).help(k.about())),
+    )
+    .try_map(|s| s.parse::<MeasureKind>())
+}
+
 /// Split a comma-separated list, dropping empty entries.
 pub(crate) fn split_list(s: &str) -> Vec<String> {
     s.split(',')

@@ -1,6 +1,6 @@
 //! `kincal plan`: which configurations to measure, and the accuracy to expect.
 
-use super::identify::{BaseArg, MeasureArg};
+use super::identify::BaseArg;
 use super::simulate::parse_numbers;
 use crate::error::{Error, Result};
 use crate::identify::pipeline::BaseMode;
@@ -41,8 +41,8 @@ pub struct PlanArgs {
     #[arg(long, value_enum, default_value = "i")]
     pub criterion: CriterionArg,
     /// What the instrument will measure: points (x, y, z) or poses (x, y, z, rx, ry, rz).
-    #[arg(long, value_enum, default_value = "points")]
-    pub measure: MeasureArg,
+    #[arg(long, value_parser = super::measure_kinds(), default_value = "points")]
+    pub measure: MeasureKind,
     /// The parameters identify will free, as for `kincal identify --params`. Defaults to the
     /// robot's [identify] table, or the complete default set.
     #[arg(long)]
@@ -222,10 +222,7 @@ fn config(a: &PlanArgs) -> Result<(Robot, Config)> {
         CriterionArg::I => Criterion::I,
         CriterionArg::Hybrid => Criterion::Hybrid,
     };
-    cfg.measure = match a.measure {
-        MeasureArg::Points => MeasureKind::Points,
-        MeasureArg::Poses => MeasureKind::Poses,
-    };
+    cfg.measure = a.measure;
     cfg.base = match a.base {
         BaseArg::Identify => BaseMode::Identify,
         BaseArg::Register => BaseMode::Register,

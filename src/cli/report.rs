@@ -147,7 +147,11 @@ pub fn run(a: ReportArgs) -> Result<()> {
             None
         };
         logs.push(LogSection {
-            base_points: data.p.iter().map(|p| base.transform_point(p)).collect(),
+            base_points: data
+                .positions()
+                .iter()
+                .map(|p| base.transform_point(p))
+                .collect(),
             report: r,
             iso,
         });

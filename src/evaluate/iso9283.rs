@@ -270,9 +270,9 @@ pub fn analyse(
     let ang = |v: f64| units.ang_out(v);
     let mut poses = Vec::new();
     for g in &groups {
-        let attained: Vec<Vector3<f64>> = g.rows.iter().map(|&i| data.p[i]).collect();
+        let attained: Vec<Vector3<f64>> = g.rows.iter().map(|&i| data.positions()[i]).collect();
         let bary = mean3(&attained);
-        let angles = data.r.as_ref().map(|rs| attained_angles(rs, &g.rows));
+        let angles = data.orientations().map(|rs| attained_angles(rs, &g.rows));
         let mut accuracy = Vec::new();
         for (m, cmd) in models.iter().zip(&commands) {
             let c: Vec<Vector3<f64>> = g.rows.iter().map(|&i| cmd[i].p).collect();
@@ -342,7 +342,7 @@ pub fn analyse(
         }
         let d: Vec<f64> = pairs
             .iter()
-            .map(|&(i, j)| (data.p[i] - data.p[j]).norm())
+            .map(|&(i, j)| (data.positions()[i] - data.positions()[j]).norm())
             .collect();
         let d_mean = mean(d.iter().copied());
         let accuracy = models
@@ -370,7 +370,7 @@ pub fn analyse(
     }
     Ok(Iso9283 {
         units,
-        orientation: data.r.is_some(),
+        orientation: data.orientations().is_some(),
         models: models.iter().map(|m| m.label.to_string()).collect(),
         poses,
         distances,

@@ -20,7 +20,7 @@ use crate::error::{Error, Location, Result};
 use crate::io::{csvlog::joint_names, read_table, Input, LogFormat, Table, TableSpec};
 use crate::kinematics::{register, rotation_vector, Frame};
 use crate::measure::logs::{check_joints, points_taking_text, poses_taking_text, LogMeta, Split};
-use crate::measure::MeasureKind;
+use crate::measure::{MeasureKind, Measurements};
 use crate::robot::Robot;
 use crate::units::Units;
 use nalgebra::{Matrix3, Vector3};
@@ -324,19 +324,11 @@ impl PointErrors {
     }
 }
 
-/// Measured data of a point or pose log, internal units.
+/// A point or pose log to evaluate: its measurements (internal units) and its rows.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Measured {
-    /// Joints per row.
-    pub dof: usize,
-    /// Joints, `dof` per row, row after row (one allocation for every row).
-    pub q: Vec<f64>,
-    /// Measured positions.
-    pub p: Vec<Vector3<f64>>,
-    /// Measured orientations (pose logs).
-    pub r: Option<Vec<Matrix3<f64>>>,
-    /// Each row's payload (the log's `payload` columns; empty without them).
-    pub payload: Vec<Option<crate::model::compliance::Payload>>,
+    /// The measurements.
+    pub measurements: Measurements,
     /// Row metadata.
     pub meta: LogMeta,
 }
@@ -344,51 +336,48 @@ pub struct Measured {
 impl Measured {
     /// Number of rows.
     pub fn len(&self) -> usize {
-        self.p.len()
+        self.measurements.len()
     }
     /// True when there are no rows.
     pub fn is_empty(&self) -> bool {
-        self.p.is_empty()
+        self.measurements.is_empty()
     }
     /// The joints of row `i`.
     pub fn joints(&self, i: usize) -> &[f64] {
-        &self.q[i * self.dof..(i + 1) * self.dof]
+        self.measurements.joints(i)
     }
     /// The joints of every row, in row order.
-    pub fn rows(&self) -> std::slice::ChunksExact<'_, f64> {
-        self.q.chunks_exact(self.dof.max(1))
+    pub fn rows(&self) -> impl Iterator<Item = &[f64]> + '_ {
+        (0..self.len()).map(|i| self.joints(i))
+    }
+    /// The measured positions (mm).
+    pub fn positions(&self) -> &[Vector3<f64>] {
+        self.measurements.positions()
+    }
+    /// The measured orientations (pose logs).
+    pub fn orientations(&self) -> Option<&[Matrix3<f64>]> {
+        self.measurements.orientations()
     }
     /// The measurements of a table read by [`read_log`] (kind points or poses), converted with the
     /// nominal robot's units. The `id`, `region` and `campaign` columns move into the metadata
     /// (they are gone from `table`) instead of being copied.
     pub fn from_table(table: &mut Table, kind: MeasureKind, robot: &Robot) -> Result<Measured> {
-        match kind {
+        let (measurements, meta) = match kind {
             MeasureKind::Points => {
                 let (pts, meta) = points_taking_text(table, robot)?;
-                Ok(Measured {
-                    dof: pts.dof,
-                    q: pts.q,
-                    p: pts.p,
-                    r: None,
-                    payload: pts.payload,
-                    meta,
-                })
+                (Measurements::Points(pts), meta)
             }
             MeasureKind::Poses => {
                 let (ps, meta) = poses_taking_text(table, robot)?;
-                Ok(Measured {
-                    dof: ps.dof,
-                    q: ps.q,
-                    p: ps.p,
-                    r: Some(ps.r),
-                    payload: ps.payload,
-                    meta,
-                })
+                (Measurements::Poses(ps), meta)
             }
-            MeasureKind::Planes => Err(Error::Failed(
-                "internal: a touch log is not a point log".into(),
-            )),
-        }
+            MeasureKind::Planes => {
+                return Err(Error::Failed(
+                    "internal: a touch log is not a point log".into(),
+                ))
+            }
+        };
+        Ok(Measured { measurements, meta })
     }
 }
 
@@ -401,13 +390,13 @@ impl Measured {
 pub fn point_errors(model: &ModelSpec, data: &Measured, fit: &FitRows) -> Result<PointErrors> {
     let kin = crate::model::record::kinematics(model.robot);
     let frames: Vec<Frame> = in_order(data.len(), |i| {
-        kin.fk_with(data.joints(i), data.payload.get(i).and_then(Option::as_ref))
+        kin.fk_with(data.joints(i), data.measurements.payload(i))
     });
     let registration = match model.base {
         Placement::AsGiven => None,
         Placement::Register => {
             let from: Vec<Vector3<f64>> = fit.rows.iter().map(|&i| frames[i].p).collect();
-            let to: Vec<Vector3<f64>> = fit.rows.iter().map(|&i| data.p[i]).collect();
+            let to: Vec<Vector3<f64>> = fit.rows.iter().map(|&i| data.positions()[i]).collect();
             let frame = register::rigid(&from, &to).ok_or_else(|| {
                 Error::BadData(format!(
                     "{}: cannot register the {} model's base on {}: least-squares registration \
@@ -430,9 +419,9 @@ pub fn point_errors(model: &ModelSpec, data: &Measured, fit: &FitRows) -> Result
         .map(|r| r.frame)
         .unwrap_or_else(Frame::identity);
     let dp = in_order(frames.len(), |i| {
-        t.transform_point(&frames[i].p) - data.p[i]
+        t.transform_point(&frames[i].p) - data.positions()[i]
     });
-    let angle = data.r.as_ref().map(|rs| {
+    let angle = data.orientations().map(|rs| {
         in_order(frames.len(), |i| {
             rotation_vector(&(t.r * frames[i].r * rs[i].transpose())).norm()
         })
@@ -508,7 +497,7 @@ pub fn evaluate_points(
     Ok(PointReport {
         robot: nominal.name.clone(),
         log: log.to_string(),
-        kind: if data.r.is_some() {
+        kind: if data.orientations().is_some() {
             MeasureKind::Poses
         } else {
             MeasureKind::Points
@@ -628,11 +617,13 @@ mod tests {
             .collect();
         let r = qs.iter().map(|q| world.r * chain.fk(q).r).collect();
         let data = Measured {
-            dof: 2,
-            q: qs.concat(),
-            p,
-            r: Some(r),
-            payload: Vec::new(),
+            measurements: Measurements::Poses(crate::measure::Poses {
+                dof: 2,
+                q: qs.concat(),
+                p,
+                r,
+                payload: Vec::new(),
+            }),
             meta: meta(6, None, None),
         };
         let fit = FitRows::of(&data.meta);
@@ -661,11 +652,12 @@ mod tests {
         assert!((raw.angle.unwrap()[0] - expect).abs() < 1e-12);
         // Collinear data cannot be registered.
         let line = Measured {
-            dof: 2,
-            q: vec![0.0; 6],
-            p: vec![Vector3::zeros(); 3],
-            r: None,
-            payload: Vec::new(),
+            measurements: Measurements::Points(crate::measure::Points {
+                dof: 2,
+                q: vec![0.0; 6],
+                p: vec![Vector3::zeros(); 3],
+                payload: Vec::new(),
+            }),
             meta: meta(3, None, None),
         };
         let err = point_errors(&reg, &line, &FitRows::of(&line.meta)).unwrap_err();

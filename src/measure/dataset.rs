@@ -23,6 +23,58 @@ pub enum MeasureKind {
 }
 
 impl MeasureKind {
+    /// The kinds a point or pose log can be read as (`--measure` on the command line, in this
+    /// order). A new kind of the tool frame is added here and in the arms below.
+    pub const LOGS: [MeasureKind; 2] = [MeasureKind::Points, MeasureKind::Poses];
+
+    /// The kind's value on the command line and in reports: `points`, `poses`, `planes`.
+    pub fn value(self) -> &'static str {
+        match self {
+            MeasureKind::Points => "points",
+            MeasureKind::Poses => "poses",
+            MeasureKind::Planes => "planes",
+        }
+    }
+
+    /// What a log of this kind holds, in words (the command line's help of the value).
+    pub fn about(self) -> &'static str {
+        match self {
+            MeasureKind::Points => "Tool points x, y, z (orientation columns, if any, are ignored)",
+            MeasureKind::Poses => "Tool poses x, y, z, rx, ry, rz",
+            MeasureKind::Planes => "Probe touches on constraint planes (a plane column)",
+        }
+    }
+
+    /// The measured columns a log of this kind has (besides the joints).
+    pub fn columns(self) -> &'static [&'static str] {
+        match self {
+            MeasureKind::Points => &["x", "y", "z"],
+            MeasureKind::Poses => &["x", "y", "z", "rx", "ry", "rz"],
+            MeasureKind::Planes => &["plane"],
+        }
+    }
+
+    /// Whether a log found to be of this kind can be read as `want` (it has every column `want`
+    /// reads: a pose log can be read as points, a point log not as poses); else, in words, what
+    /// it lacks ("columns rx, ry, rz besides x, y, z").
+    pub fn read_as(self, want: MeasureKind) -> Result<(), String> {
+        let have = self.columns();
+        let (common, missing): (Vec<&str>, Vec<&str>) =
+            want.columns().iter().partition(|c| have.contains(c));
+        if missing.is_empty() {
+            return Ok(());
+        }
+        Err(if common.is_empty() {
+            format!("columns {}", missing.join(", "))
+        } else {
+            format!(
+                "columns {} besides {}",
+                missing.join(", "),
+                common.join(", ")
+            )
+        })
+    }
+
     /// The word for its measurements in summaries and evaluation reports: `points`, `poses`,
     /// `touches`.
     pub fn name(self) -> &'static str {
@@ -31,6 +83,17 @@ impl MeasureKind {
             MeasureKind::Poses => "poses",
             MeasureKind::Planes => "touches",
         }
+    }
+}
+
+impl std::str::FromStr for MeasureKind {
+    type Err = String;
+    /// A kind by its [`MeasureKind::value`].
+    fn from_str(s: &str) -> Result<Self, String> {
+        [MeasureKind::Points, MeasureKind::Poses, MeasureKind::Planes]
+            .into_iter()
+            .find(|k| k.value() == s)
+            .ok_or_else(|| format!("unknown measurement kind '{s}' (points, poses or planes)"))
     }
 }
 
@@ -81,6 +144,13 @@ impl Measurements {
         match self {
             Measurements::Points(p) => &p.p,
             Measurements::Poses(p) => &p.p,
+        }
+    }
+    /// The measured orientations, as held (pose logs; `None` for points).
+    pub fn orientations(&self) -> Option<&[Matrix3<f64>]> {
+        match self {
+            Measurements::Points(_) => None,
+            Measurements::Poses(p) => Some(&p.r),
         }
     }
     /// Move the measurements of `rows` by `t` (points and, for poses, orientations).
@@ -279,6 +349,24 @@ mod tests {
     use crate::kinematics::{rpy_matrix, Compiled};
     use crate::robot::Robot;
     use rand::SeedableRng;
+
+    #[test]
+    fn kinds_parse_by_value_and_say_what_a_log_lacks() {
+        for k in [MeasureKind::Points, MeasureKind::Poses, MeasureKind::Planes] {
+            assert_eq!(k.value().parse::<MeasureKind>(), Ok(k));
+            assert_eq!(k.read_as(k), Ok(()));
+        }
+        assert!("touches".parse::<MeasureKind>().is_err());
+        assert_eq!(MeasureKind::Poses.read_as(MeasureKind::Points), Ok(()));
+        assert_eq!(
+            MeasureKind::Points.read_as(MeasureKind::Poses),
+            Err("columns rx, ry, rz besides x, y, z".to_string())
+        );
+        assert_eq!(
+            MeasureKind::Planes.read_as(MeasureKind::Points),
+            Err("columns x, y, z".to_string())
+        );
+    }
 
     fn kinds(robot: &Robot) -> Vec<Measurements> {
         let chain = robot.chain();
