@@ -28,7 +28,7 @@
 
 use crate::error::{Error, Location, Result};
 use crate::io::{self, csvlog::joint_names, Input, LogFormat, TableSpec};
-use crate::kinematics::Chain;
+use crate::kinematics::{Chain, Compiled};
 use crate::robot::Robot;
 use crate::units::Units;
 use nalgebra::Vector3;
@@ -341,11 +341,16 @@ fn check_times(t: &[f64], lines: &[u64], source: &str, what: &str) -> Result<()>
     Ok(())
 }
 
-/// Nominal FK tool points (mm) of every joint sample.
+/// Nominal FK tool points (mm) of every joint sample, on all cores in fixed chunks of samples,
+/// each through a [`Compiled`] chain ([`Chain::fk`]'s numbers; the sign of an exact zero, where
+/// they differ, is lost in the differences and norms that use these points).
 pub fn nominal_points(robot: &Robot, chain: &Chain, joints: &JointStream) -> Vec<Vector3<f64>> {
-    (0..joints.len())
-        .map(|i| chain.fk(&robot.joints_in(joints.joints(i))).p)
-        .collect()
+    crate::parallel::map_chunks(joints.len(), |r| {
+        let mut fk = Compiled::new(chain, &[]);
+        r.map(|i| fk.fk(&robot.joints_in(joints.joints(i))).p)
+            .collect::<Vec<_>>()
+    })
+    .concat()
 }
 
 /// Speed (units per second) at every sample by central differences (one-sided at the ends).
@@ -486,47 +491,89 @@ fn tracker_speed_samples(t: &[f64], p: &[Vector3<f64>]) -> Vec<(usize, f64)> {
         .collect()
 }
 
-/// Mean squared difference between the tracker speeds and the nominal speeds at `offset`, and
-/// the number of samples compared (those whose shifted neighbours lie in the joint stream).
-fn match_cost(
-    offset: f64,
-    tt: &[f64],
-    ts: &[(usize, f64)],
-    jt: &[f64],
-    jp: &[Vector3<f64>],
-) -> (f64, usize) {
-    let (lo, hi) = (jt[0], jt[jt.len() - 1]);
-    // The nominal point at every tracker time that falls inside the joint stream, interpolated
-    // once (a sample's neighbours are also its neighbours' neighbours); the value at a time
-    // does not depend on the queries before it.
-    let mut cursor = Cursor::new(jt, jp);
-    let shifted: Vec<Option<Vector3<f64>>> = tt
-        .iter()
-        .map(|&t| {
-            let x = t - offset;
-            (x >= lo && x <= hi).then(|| cursor.at(x))
-        })
-        .collect();
-    let mut sum = 0.0;
-    let mut n = 0;
-    for &(k, s) in ts {
-        let (a, b) = (tt[k - 1] - offset, tt[k + 1] - offset);
-        if a < lo || b > hi {
-            continue;
-        }
-        let (Some(pa), Some(pb)) = (shifted[k - 1], shifted[k + 1]) else {
-            continue;
-        };
-        let m = (pb - pa).norm() / (tt[k + 1] - tt[k - 1]);
-        sum += (s - m) * (s - m);
-        n += 1;
+/// The offset match of [`estimate_offset`]: the mean squared difference between the tracker
+/// speeds `ts` (at tracker times `tt`) and the nominal speeds over the same shifted intervals
+/// (the nominal points `jp` at joint times `jt`), over the samples whose shifted neighbours lie
+/// in the joint stream.
+struct SpeedMatch<'a> {
+    tt: &'a [f64],
+    ts: &'a [(usize, f64)],
+    jt: &'a [f64],
+    jp: &'a [Vector3<f64>],
+}
+
+/// Samples between two checks of the bound in [`SpeedMatch::within`].
+const BOUND_EVERY: usize = 16;
+
+impl SpeedMatch<'_> {
+    /// The samples of `ts` compared at offset `o`: a range of `ts`, since shifting increasing
+    /// times by one offset keeps them in order (`t - o` is monotone in `t`), so the samples whose
+    /// shifted neighbours lie in the joint stream are consecutive.
+    fn range(&self, o: f64) -> std::ops::Range<usize> {
+        let (tt, ts) = (self.tt, self.ts);
+        let (lo, hi) = (self.jt[0], self.jt[self.jt.len() - 1]);
+        let start = ts.partition_point(|&(k, _)| tt[k - 1] - o < lo);
+        let end = ts.partition_point(|&(k, _)| tt[k + 1] - o <= hi);
+        start..end.max(start)
     }
-    if n == 0 {
-        (f64::INFINITY, 0)
-    } else {
-        (sum / n as f64, n)
+
+    /// The sum of squared speed differences over the samples `ts[range]`, in order, and the
+    /// samples compared; `None` as soon as the mean is proven larger than `bound`. Terms are not
+    /// negative and rounding is monotone, so a partial sum never exceeds the whole sum.
+    fn sum(&self, o: f64, range: std::ops::Range<usize>, step: usize, bound: f64) -> Option<f64> {
+        let (tt, ts) = (self.tt, self.ts);
+        let n = (range.len().div_ceil(step)) as f64;
+        let mut cursor = Cursor::new(self.jt, self.jp);
+        // The nominal point at each tracker time from the first sample's left neighbour on, in
+        // order (the value at a time does not depend on the queries before it); a sample reads
+        // its two neighbours, at most two behind the last one interpolated.
+        let mut ring = [Vector3::zeros(); 4];
+        let mut next = ts.get(range.start).map_or(0, |s| s.0 - 1);
+        let mut sum = 0.0;
+        for (i, &(k, s)) in ts[range].iter().step_by(step).enumerate() {
+            next = next.max(k - 1);
+            while next <= k + 1 {
+                ring[next & 3] = cursor.at(tt[next] - o);
+                next += 1;
+            }
+            let (pa, pb) = (ring[(k - 1) & 3], ring[(k + 1) & 3]);
+            let m = (pb - pa).norm() / (tt[k + 1] - tt[k - 1]);
+            sum += (s - m) * (s - m);
+            if i % BOUND_EVERY == BOUND_EVERY - 1 && sum / n > bound {
+                return None;
+            }
+        }
+        Some(sum)
     }
 }
+
+impl OffsetMatch for SpeedMatch<'_> {
+    fn within(&self, o: f64, bound: f64, need: usize) -> (Option<f64>, usize) {
+        let range = self.range(o);
+        let n = range.len();
+        if n < need {
+            return (None, n);
+        }
+        if n == 0 {
+            return (Some(f64::INFINITY), 0);
+        }
+        (self.sum(o, range, 1, bound).map(|sum| sum / n as f64), n)
+    }
+
+    fn rough(&self, o: f64) -> f64 {
+        let range = self.range(o);
+        if range.is_empty() {
+            return f64::INFINITY;
+        }
+        let n = range.len().div_ceil(ROUGH_STEP) as f64;
+        self.sum(o, range, ROUGH_STEP, f64::INFINITY)
+            .map_or(f64::INFINITY, |sum| sum / n)
+    }
+}
+
+/// Every how many samples [`SpeedMatch`]'s rough value (which only orders the evaluations)
+/// compares.
+const ROUGH_STEP: usize = 32;
 
 fn range_text(t: &[f64]) -> String {
     format!("{}..{} s", t[0], t[t.len() - 1])
@@ -557,7 +604,12 @@ pub fn estimate_offset(
             names.0
         )));
     }
-    let cost = |o: f64| match_cost(o, tt, &ts, jt, jp);
+    let cost = SpeedMatch {
+        tt,
+        ts: &ts,
+        jt,
+        jp,
+    };
     minimise_offset(
         &cost,
         &cost,
@@ -570,37 +622,129 @@ pub fn estimate_offset(
     )
 }
 
-/// `f(i)` for `i in 0..n` in order, on all cores in contiguous chunks; every value is computed
-/// on its own, so the result does not depend on the number of cores.
-fn par_grid<T: Send>(n: i64, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
-    let n = n.max(0) as usize;
-    let threads = crate::solve::threads();
-    if threads <= 1 || n < 16 {
-        return (0..n).map(f).collect();
+/// A match of the two streams at a clock offset, as the offset search evaluates it: a value
+/// (smaller is better) and the number of samples it compared.
+trait OffsetMatch: Sync {
+    /// The samples compared at offset `o`, and the value there, which may be left out (`None`)
+    /// only when it is proven larger than `bound` or when fewer than `need` samples are
+    /// compared. A value given is the exact value: the same bits whatever `bound` is.
+    fn within(&self, o: f64, bound: f64, need: usize) -> (Option<f64>, usize);
+    /// A cheap estimate of the value at `o`. It only orders the evaluations (the smallest first,
+    /// so that the bound soon prunes); any estimate gives the same result.
+    fn rough(&self, o: f64) -> f64;
+    /// The exact value at `o` and the samples compared.
+    fn at(&self, o: f64) -> (f64, usize) {
+        let (v, n) = self.within(o, f64::INFINITY, 0);
+        (v.expect("no bound, no need"), n)
     }
-    let f = &f;
-    std::thread::scope(|s| {
-        let handles: Vec<_> = crate::solve::chunks(n, threads)
-            .into_iter()
-            .map(|r| s.spawn(move || r.map(f).collect::<Vec<T>>()))
-            .collect();
-        let mut out = Vec::with_capacity(n);
-        for h in handles {
-            out.extend(h.join().expect("offset search thread"));
-        }
-        out
-    })
 }
 
-/// The clock offset in `[-search, search]`: a 20 ms grid of `basin(offset) -> (cost, samples
-/// compared)`, over the offsets that compare at least half of the usable tracker samples `ts` (or
-/// of the joint stream's span), finds the basin; a 0.5 ms grid of `cost` within 0.1 s of it and
-/// a parabola through the best three refine it; the best basin grid point at least 0.5 s away is
-/// the runner-up.
+/// A match computed whole at every offset (`(value, samples compared)`), with no bound and no
+/// estimate: evaluated in offset order.
+struct Exhaustive<F>(F);
+
+impl<F: Fn(f64) -> (f64, usize) + Sync> OffsetMatch for Exhaustive<F> {
+    fn within(&self, o: f64, _bound: f64, _need: usize) -> (Option<f64>, usize) {
+        let (v, n) = (self.0)(o);
+        (Some(v), n)
+    }
+    fn rough(&self, _o: f64) -> f64 {
+        0.0
+    }
+}
+
+/// The value of an offset-grid point: exact, or only known to be larger than the smallest
+/// exact value among the points compared with enough samples.
+#[derive(Debug, Clone, Copy)]
+struct GridValue {
+    value: Option<f64>,
+    samples: usize,
+}
+
+/// A value the bound may be lowered to: not negative (so that its bits order as the numbers
+/// do) and not NaN.
+fn bound_bits(v: f64) -> Option<u64> {
+    (v >= 0.0).then(|| v.to_bits())
+}
+
+/// Evaluate `m` at `offsets[i]` for every `i` of `todo`, from the smallest rough value up, on
+/// all cores, into `out[i]`; each thread takes every `threads`-th point of that order. A point
+/// is pruned (`value: None`) only when its value is proven larger than `start` or than an exact
+/// value found at a point comparing at least `need` samples, so every point whose value is the
+/// smallest among those (and every tie of it) is exact: the result's minimum and its position do
+/// not depend on the number of cores or their timing.
+fn evaluate_grid(
+    m: &dyn OffsetMatch,
+    offsets: &[f64],
+    todo: &[usize],
+    rough: &[f64],
+    need: usize,
+    start: f64,
+    out: &mut [GridValue],
+) {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    let mut order = todo.to_vec();
+    order.sort_by(|&a, &b| rough[a].total_cmp(&rough[b]));
+    let bound = AtomicU64::new(bound_bits(start).unwrap_or(f64::INFINITY.to_bits()));
+    let run = |part: usize, parts: usize| -> Vec<(usize, GridValue)> {
+        order
+            .iter()
+            .skip(part)
+            .step_by(parts)
+            .map(|&i| {
+                let b = f64::from_bits(bound.load(Ordering::Relaxed));
+                let (value, samples) = m.within(offsets[i], b, need);
+                if let Some(bits) = value.filter(|_| samples >= need).and_then(bound_bits) {
+                    bound.fetch_min(bits, Ordering::Relaxed);
+                }
+                (i, GridValue { value, samples })
+            })
+            .collect()
+    };
+    let threads = crate::solve::threads().min(order.len()).max(1);
+    let results: Vec<Vec<(usize, GridValue)>> = if threads <= 1 || order.len() < 16 {
+        vec![run(0, 1)]
+    } else {
+        std::thread::scope(|s| {
+            let handles: Vec<_> = (0..threads)
+                .map(|t| {
+                    let run = &run;
+                    s.spawn(move || run(t, threads))
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("offset search thread"))
+                .collect()
+        })
+    };
+    for (i, v) in results.into_iter().flatten() {
+        out[i] = v;
+    }
+}
+
+/// The first point of `idx` (in that order) with the smallest exact value; pruned points count
+/// as larger than every exact one (they are proven so, [`evaluate_grid`]).
+fn first_min(grid: &[GridValue], idx: impl Iterator<Item = usize>) -> Option<usize> {
+    idx.filter_map(|i| grid[i].value.map(|v| (i, v)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(i, _)| i)
+}
+
+/// The clock offset in `[-search, search]`: a 20 ms grid of `basin` (its value and the samples
+/// it compares), over the offsets that compare at least half of the usable tracker samples `ts`
+/// (or of the joint stream's span), finds the basin; a 0.5 ms grid of `cost` within 0.1 s of it
+/// and a parabola through the best three refine it; the best basin grid point at least 0.5 s
+/// away is the runner-up.
+///
+/// The grids are searched by branch and bound ([`evaluate_grid`]): the result is that of
+/// evaluating every grid point whole, and the points proven worse than the best found are left
+/// unfinished. The minimum of each grid and its position, the fine grid's neighbours of it and
+/// the runner-up are always exact values.
 #[allow(clippy::too_many_arguments)]
 fn minimise_offset(
-    basin: &(dyn Fn(f64) -> (f64, usize) + Sync),
-    cost: &(dyn Fn(f64) -> (f64, usize) + Sync),
+    basin: &dyn OffsetMatch,
+    cost: &dyn OffsetMatch,
     jt: &[f64],
     tt: &[f64],
     ts: &[(usize, f64)],
@@ -621,16 +765,33 @@ fn minimise_offset(
         .abs()
         .max((tt[0] - jt[jt.len() - 1]).abs());
     let steps = (search.min(reach + coarse) / coarse).ceil() as i64;
-    let grid: Vec<(f64, f64)> = par_grid(2 * steps + 1, |i| {
-        let o = (i as i64 - steps) as f64 * coarse;
-        let (c, n) = basin(o);
-        (o, c, n)
-    })
-    .into_iter()
-    .filter(|g| g.2 >= need)
-    .map(|(o, c, _)| (o, c))
-    .collect();
-    if grid.is_empty() {
+    let offsets: Vec<f64> = (0..(2 * steps + 1).max(0))
+        .map(|i| (i - steps) as f64 * coarse)
+        .collect();
+    let all: Vec<usize> = (0..offsets.len()).collect();
+    let rough: Vec<f64> = par_map(&all, |&i| basin.rough(offsets[i]));
+    let mut grid = vec![
+        GridValue {
+            value: None,
+            samples: 0,
+        };
+        offsets.len()
+    ];
+    evaluate_grid(
+        basin,
+        &offsets,
+        &all,
+        &rough,
+        need,
+        f64::INFINITY,
+        &mut grid,
+    );
+    let eligible: Vec<usize> = all
+        .iter()
+        .copied()
+        .filter(|&i| grid[i].samples >= need)
+        .collect();
+    let Some(best) = first_min(&grid, eligible.iter().copied()) else {
         return Err(Error::BadData(format!(
             "the streams do not overlap in time: joints {} span t = {} ({} samples), tracker {} spans t = {} ({} samples); no clock offset within +-{search} s makes at least {need} tracker samples fall inside the joint stream (give --offset, or a larger --search)",
             names.0,
@@ -640,40 +801,82 @@ fn minimise_offset(
             range_text(tt),
             tt.len()
         )));
-    }
-    let (best, _) = grid
-        .iter()
-        .cloned()
-        .min_by(|a, b| a.1.total_cmp(&b.1))
-        .expect("non-empty");
-    // Fine grid around the coarse minimum, then a parabola through the best three.
+    };
+    // Where the fine grid's minimum should be, to evaluate it first: the vertex of the parabola
+    // through the coarse minimum and its neighbours (any guess gives the same result).
+    let coarse_at = |i: usize| grid[i].value.unwrap_or_else(|| basin.at(offsets[i]).0);
+    let guess = if best > 0 && best + 1 < offsets.len() {
+        let (c0, c1, c2) = (coarse_at(best - 1), coarse_at(best), coarse_at(best + 1));
+        let den = c0 - 2.0 * c1 + c2;
+        let shift = 0.5 * coarse * (c0 - c2) / den;
+        offsets[best] + if shift.abs() <= coarse { shift } else { 0.0 }
+    } else {
+        offsets[best]
+    };
+    let best = offsets[best];
+    // Fine grid around the coarse minimum, from the guess out, then a parabola through the best
+    // three.
     let fine = 0.0005;
     let k = (0.1 / fine) as i64;
-    let fine_grid: Vec<(f64, f64)> = par_grid(2 * k + 1, |i| {
-        let o = best + (i as i64 - k) as f64 * fine;
-        (o, cost(o).0)
-    });
-    let (bi, _) = fine_grid
-        .iter()
-        .enumerate()
-        .min_by(|a, b| a.1 .1.total_cmp(&b.1 .1))
-        .expect("non-empty");
-    let mut offset = fine_grid[bi].0;
-    if bi > 0 && bi + 1 < fine_grid.len() {
-        let (c0, c1, c2) = (fine_grid[bi - 1].1, fine_grid[bi].1, fine_grid[bi + 1].1);
+    let fine_offsets: Vec<f64> = (0..2 * k + 1)
+        .map(|i| best + (i - k) as f64 * fine)
+        .collect();
+    let fine_all: Vec<usize> = (0..fine_offsets.len()).collect();
+    let from_guess: Vec<f64> = fine_offsets.iter().map(|o| (o - guess).abs()).collect();
+    let mut fine_grid = vec![
+        GridValue {
+            value: None,
+            samples: 0,
+        };
+        fine_offsets.len()
+    ];
+    evaluate_grid(
+        cost,
+        &fine_offsets,
+        &fine_all,
+        &from_guess,
+        0,
+        f64::INFINITY,
+        &mut fine_grid,
+    );
+    let bi = first_min(&fine_grid, fine_all.iter().copied())
+        .expect("the first point evaluated is exact");
+    let exact = |i: usize| {
+        fine_grid[i]
+            .value
+            .unwrap_or_else(|| cost.at(fine_offsets[i]).0)
+    };
+    let mut offset = fine_offsets[bi];
+    if bi > 0 && bi + 1 < fine_offsets.len() {
+        let (c0, c1, c2) = (exact(bi - 1), exact(bi), exact(bi + 1));
         let den = c0 - 2.0 * c1 + c2;
         if den > 0.0 && den.is_finite() {
             offset += 0.5 * fine * (c0 - c2) / den;
         }
     }
-    let (c, samples) = cost(offset);
-    let at_best = basin(offset).0.sqrt().max(1e-12);
-    let runner_up = grid
+    let (c, samples) = cost.at(offset);
+    let at_best = basin.at(offset).0.sqrt().max(1e-12);
+    // The runner-up: the best coarse point at least 0.5 s away. The points left unfinished above
+    // were proven worse than the coarse minimum only, so those of them in that range are
+    // searched again, bounded by the best exact value already there.
+    let away: Vec<usize> = eligible
         .iter()
-        .filter(|g| (g.0 - offset).abs() >= 0.5)
-        .cloned()
-        .min_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|(o, c)| (o, c.sqrt() / at_best));
+        .copied()
+        .filter(|&i| (offsets[i] - offset).abs() >= 0.5)
+        .collect();
+    let start = first_min(&grid, away.iter().copied())
+        .and_then(|i| grid[i].value)
+        .unwrap_or(f64::INFINITY);
+    let unfinished: Vec<usize> = away
+        .iter()
+        .copied()
+        .filter(|&i| grid[i].value.is_none())
+        .collect();
+    evaluate_grid(basin, &offsets, &unfinished, &rough, need, start, &mut grid);
+    let runner_up = first_min(&grid, away.iter().copied()).map(|i| {
+        let c = grid[i].value.expect("the minimum is exact");
+        (offsets[i], c.sqrt() / at_best)
+    });
     Ok(OffsetEstimate {
         offset,
         samples,
@@ -681,6 +884,26 @@ fn minimise_offset(
         edges: 0,
         rms: c.sqrt(),
         runner_up,
+    })
+}
+
+/// `f` of every item of `items`, in order, on all cores in contiguous chunks.
+fn par_map<T: Sync, U: Send>(items: &[T], f: impl Fn(&T) -> U + Sync) -> Vec<U> {
+    let threads = crate::solve::threads();
+    if threads <= 1 || items.len() < 16 {
+        return items.iter().map(f).collect();
+    }
+    let f = &f;
+    std::thread::scope(|s| {
+        let handles: Vec<_> = crate::solve::chunks(items.len(), threads)
+            .into_iter()
+            .map(|r| s.spawn(move || items[r].iter().map(f).collect::<Vec<U>>()))
+            .collect();
+        let mut out = Vec::with_capacity(items.len());
+        for h in handles {
+            out.extend(h.join().expect("offset search thread"));
+        }
+        out
     })
 }
 
@@ -808,8 +1031,8 @@ pub fn estimate_offset_by_motion(
         (1.0 - r, n)
     };
     let mut e = minimise_offset(
-        &basin,
-        &cost,
+        &Exhaustive(basin),
+        &Exhaustive(cost),
         jt,
         tt,
         &ts,

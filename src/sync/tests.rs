@@ -295,3 +295,214 @@ fn noisy_joint_readings_do_not_hide_the_dwells() {
     }
     assert!(r.kept >= 12 * 7, "kept {}", r.kept);
 }
+
+// The offset search as it was before the branch and bound (main 208364c): every grid point
+// evaluated whole. The search must give the same estimate to the bit.
+
+/// Mean squared difference between the tracker speeds and the nominal speeds at `offset`, and
+/// the number of samples compared (those whose shifted neighbours lie in the joint stream).
+fn reference_match_cost(
+    offset: f64,
+    tt: &[f64],
+    ts: &[(usize, f64)],
+    jt: &[f64],
+    jp: &[Vector3<f64>],
+) -> (f64, usize) {
+    let (lo, hi) = (jt[0], jt[jt.len() - 1]);
+    // The nominal point at every tracker time that falls inside the joint stream, interpolated
+    // once (a sample's neighbours are also its neighbours' neighbours); the value at a time
+    // does not depend on the queries before it.
+    let mut cursor = Cursor::new(jt, jp);
+    let shifted: Vec<Option<Vector3<f64>>> = tt
+        .iter()
+        .map(|&t| {
+            let x = t - offset;
+            (x >= lo && x <= hi).then(|| cursor.at(x))
+        })
+        .collect();
+    let mut sum = 0.0;
+    let mut n = 0;
+    for &(k, s) in ts {
+        let (a, b) = (tt[k - 1] - offset, tt[k + 1] - offset);
+        if a < lo || b > hi {
+            continue;
+        }
+        let (Some(pa), Some(pb)) = (shifted[k - 1], shifted[k + 1]) else {
+            continue;
+        };
+        let m = (pb - pa).norm() / (tt[k + 1] - tt[k - 1]);
+        sum += (s - m) * (s - m);
+        n += 1;
+    }
+    if n == 0 {
+        (f64::INFINITY, 0)
+    } else {
+        (sum / n as f64, n)
+    }
+}
+
+fn reference_grid<T>(n: i64, f: impl Fn(usize) -> T) -> Vec<T> {
+    (0..n.max(0) as usize).map(f).collect()
+}
+
+/// of the joint stream's span), finds the basin; a 0.5 ms grid of `cost` within 0.1 s of it and
+/// a parabola through the best three refine it; the best basin grid point at least 0.5 s away is
+/// the runner-up.
+#[allow(clippy::too_many_arguments)]
+fn reference_minimise_offset(
+    basin: &(dyn Fn(f64) -> (f64, usize) + Sync),
+    cost: &(dyn Fn(f64) -> (f64, usize) + Sync),
+    jt: &[f64],
+    tt: &[f64],
+    ts: &[(usize, f64)],
+    search: f64,
+    names: (&str, &str),
+    kind: MatchKind,
+) -> Result<OffsetEstimate> {
+    // Enough overlap: at least half of the usable tracker samples, or of the joint stream's span.
+    let joint_span_samples = ts
+        .iter()
+        .filter(|&&(k, _)| tt[k] >= tt[0] && tt[k] - tt[0] <= jt[jt.len() - 1] - jt[0])
+        .count();
+    let need = (joint_span_samples.min(ts.len()) / 2).max(10);
+    let coarse = 0.02;
+    // Offsets beyond the streams' combined reach compare no sample: the grid stops there, so its
+    // length follows the data and not an enormous --search.
+    let reach = (tt[tt.len() - 1] - jt[0])
+        .abs()
+        .max((tt[0] - jt[jt.len() - 1]).abs());
+    let steps = (search.min(reach + coarse) / coarse).ceil() as i64;
+    let grid: Vec<(f64, f64)> = reference_grid(2 * steps + 1, |i| {
+        let o = (i as i64 - steps) as f64 * coarse;
+        let (c, n) = basin(o);
+        (o, c, n)
+    })
+    .into_iter()
+    .filter(|g| g.2 >= need)
+    .map(|(o, c, _)| (o, c))
+    .collect();
+    if grid.is_empty() {
+        return Err(Error::BadData(format!(
+            "the streams do not overlap in time: joints {} span t = {} ({} samples), tracker {} spans t = {} ({} samples); no clock offset within +-{search} s makes at least {need} tracker samples fall inside the joint stream (give --offset, or a larger --search)",
+            names.0,
+            range_text(jt),
+            jt.len(),
+            names.1,
+            range_text(tt),
+            tt.len()
+        )));
+    }
+    let (best, _) = grid
+        .iter()
+        .cloned()
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .expect("non-empty");
+    // Fine grid around the coarse minimum, then a parabola through the best three.
+    let fine = 0.0005;
+    let k = (0.1 / fine) as i64;
+    let fine_grid: Vec<(f64, f64)> = reference_grid(2 * k + 1, |i| {
+        let o = best + (i as i64 - k) as f64 * fine;
+        (o, cost(o).0)
+    });
+    let (bi, _) = fine_grid
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1 .1.total_cmp(&b.1 .1))
+        .expect("non-empty");
+    let mut offset = fine_grid[bi].0;
+    if bi > 0 && bi + 1 < fine_grid.len() {
+        let (c0, c1, c2) = (fine_grid[bi - 1].1, fine_grid[bi].1, fine_grid[bi + 1].1);
+        let den = c0 - 2.0 * c1 + c2;
+        if den > 0.0 && den.is_finite() {
+            offset += 0.5 * fine * (c0 - c2) / den;
+        }
+    }
+    let (c, samples) = cost(offset);
+    let at_best = basin(offset).0.sqrt().max(1e-12);
+    let runner_up = grid
+        .iter()
+        .filter(|g| (g.0 - offset).abs() >= 0.5)
+        .cloned()
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(o, c)| (o, c.sqrt() / at_best));
+    Ok(OffsetEstimate {
+        offset,
+        samples,
+        kind,
+        edges: 0,
+        rms: c.sqrt(),
+        runner_up,
+    })
+}
+
+fn reference_estimate(
+    jt: &[f64],
+    jp: &[Vector3<f64>],
+    tt: &[f64],
+    tp: &[Vector3<f64>],
+    search: f64,
+) -> OffsetEstimate {
+    let ts = tracker_speed_samples(tt, tp);
+    let cost = |o: f64| reference_match_cost(o, tt, &ts, jt, jp);
+    reference_minimise_offset(
+        &cost,
+        &cost,
+        jt,
+        tt,
+        &ts,
+        search,
+        ("j", "t"),
+        MatchKind::ToolSpeed,
+    )
+    .unwrap()
+}
+
+fn same_bits(a: &OffsetEstimate, b: &OffsetEstimate) -> bool {
+    let bits = |e: &OffsetEstimate| {
+        (
+            e.offset.to_bits(),
+            e.samples,
+            e.rms.to_bits(),
+            e.runner_up.map(|(o, r)| (o.to_bits(), r.to_bits())),
+        )
+    };
+    bits(a) == bits(b) && a.kind == b.kind && a.edges == b.edges
+}
+
+#[test]
+fn the_bounded_offset_search_gives_the_exhaustive_search_bits() {
+    let robot = ur5();
+    let cases = [
+        (8, 4.0, 1.0, 0.35, 0.01, 3, 10.0),
+        (8, 4.0, 1.0, -1.234, 0.01, 3, 10.0),
+        (8, 4.0, 1.0, 0.0, 0.0, 3, 10.0),
+        (6, 3.0, 1.0, 2.5, 0.05, 7, 4.0),
+        (12, 2.0, 0.5, -0.61, 0.02, 11, 1.0),
+        (5, 1.0, 1.0, 0.2, 0.5, 13, 10.0),
+    ];
+    for (waypoints, mv, dw, offset, sigma, seed, search) in cases {
+        let (js, ts, _) = campaign(waypoints, mv, dw, offset, sigma, seed);
+        let jp = nominal_points(&robot, &robot.chain(), &js);
+        let want = reference_estimate(&js.t, &jp, &ts.t, &ts.p, search);
+        let got = estimate_offset(&js.t, &jp, &ts.t, &ts.p, search, ("j", "t")).unwrap();
+        assert!(same_bits(&got, &want), "{got:?} != {want:?}");
+    }
+}
+
+#[test]
+fn the_bounded_offset_search_gives_the_exhaustive_search_bits_on_the_ur5_dataset() {
+    let robot = ur5();
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/datasets/ur5-tracker/");
+    let format = LogFormat::default();
+    let input = |f: &str| Input::Path(format!("{dir}{f}").into());
+    let js = read_joint_stream(&input("stream-joints.csv"), Some(&robot), &format).unwrap();
+    let ts = read_tracker_stream(&input("stream-tracker.csv"), Some(&robot), &format).unwrap();
+    let jp = nominal_points(&robot, &robot.chain(), &js);
+    let tp: Vec<Vector3<f64>> =
+        ts.p.iter()
+            .map(|p| p.map(|v| robot.units.len_in(v)))
+            .collect();
+    let want = reference_estimate(&js.t, &jp, &ts.t, &tp, 10.0);
+    let got = estimate_offset(&js.t, &jp, &ts.t, &tp, 10.0, ("j", "t")).unwrap();
+    assert!(same_bits(&got, &want), "{got:?} != {want:?}");
+}
