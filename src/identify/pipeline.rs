@@ -586,7 +586,7 @@ impl Input<'_> {
 
 /// Identify `robot`'s parameters `params` from any measurements: the one entry of `kincal
 /// identify`. A log with several campaigns first has each campaign's measurement frame fitted
-/// ([`super::campaigns::identify`]); every kind then runs the one [`flow`].
+/// ([`super::campaigns::identify`]); every kind then runs the one `flow`.
 pub fn run(robot: &Robot, params: &ParamSet, input: Input, cfg: &Config) -> Result<Identified> {
     match input {
         Input::Log { data, meta } => super::campaigns::identify(robot, params, data, meta, cfg),
@@ -599,7 +599,7 @@ pub fn run(robot: &Robot, params: &ParamSet, input: Input, cfg: &Config) -> Resu
     }
 }
 
-/// Identify `robot`'s parameters `params` from `data` (rows described by `meta`): the [`flow`]
+/// Identify `robot`'s parameters `params` from `data` (rows described by `meta`): the `flow`
 /// of a point or pose log.
 pub fn identify(
     robot: &Robot,

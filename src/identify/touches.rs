@@ -128,7 +128,7 @@ fn rms(d: &[f64]) -> f64 {
     (d.iter().map(|v| v * v).sum::<f64>() / d.len().max(1) as f64).sqrt()
 }
 
-/// Identify `robot`'s parameters `params` from probe touches on `planes`: the [`pipeline::flow`]
+/// Identify `robot`'s parameters `params` from probe touches on `planes`: the `pipeline::flow`
 /// of a touch log.
 pub fn identify_planes(
     robot: &Robot,

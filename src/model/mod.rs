@@ -20,7 +20,9 @@
 pub mod compliance;
 pub mod problem;
 pub mod record;
-pub mod spec;
+/// The `--model` grammar, which a robot file's `[model] terms` is written in (it sits in `robot/`,
+/// below `model/`, with the record of the `[model]` table).
+pub use crate::robot::spec;
 pub mod spline;
 pub mod summary;
 

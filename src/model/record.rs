@@ -21,30 +21,7 @@ use serde::Deserialize;
 use std::collections::BTreeMap;
 use toml::Spanned;
 
-/// What a robot file says about its non-geometric terms (file units).
-#[derive(Debug, Clone, PartialEq)]
-pub struct ModelRecord {
-    /// The term families.
-    pub spec: ModelSpec,
-    /// Gravity direction in the robot base frame, when not -z.
-    pub gravity: Option<[f64; 3]>,
-    /// The joint ranges the maps were fitted on (file units), in a calibrated file.
-    pub ranges: Option<Vec<[f64; 2]>>,
-    /// Fitted coefficients by name (file units), in a calibrated file.
-    pub coefficients: BTreeMap<String, f64>,
-    /// Per joint, the mass (kg) and centre of mass (file length unit, in the frame after the
-    /// joint's row) of the link it moves: `mass`, `com` in its `[[joint]]` table.
-    pub masses: Vec<Option<(f64, [f64; 3])>>,
-    /// The payload: mass (kg) and centre in the tool frame (file length unit), `[model.payload]`.
-    pub payload: Option<(f64, [f64; 3])>,
-}
-
-impl ModelRecord {
-    /// Whether link masses or a payload are given: compliance then has one coefficient per joint.
-    pub fn has_masses(&self) -> bool {
-        self.masses.iter().any(|m| m.is_some()) || self.payload.is_some()
-    }
-}
+pub use crate::robot::model_record::ModelRecord;
 
 #[derive(Debug, Deserialize)]
 struct FileToml {
@@ -139,6 +116,28 @@ fn mass_of(
 fn at(path: &str, text: &str, span: std::ops::Range<usize>, msg: impl Into<String>) -> Error {
     let (l, c) = line_col(text, span.start);
     Error::input(Location::at(path, l, c.to_string()), msg)
+}
+
+impl Robot {
+    /// Read and validate a robot file: kincal TOML (its geometry by
+    /// [`Robot::geometry_from_toml_str`], then its `[model]` table by [`read`]), or a URDF file
+    /// (`.urdf`, see [`Robot::from_urdf_arg`]). A robot file's reader sits here, above `robot/`
+    /// and `model/`, so that `robot/` imports nothing from `model/`.
+    pub fn from_file(path: &std::path::Path) -> Result<Robot> {
+        if let Some(r) = Robot::from_urdf_arg(path) {
+            return r;
+        }
+        let text = crate::io::csvlog::read_text_file(path)?;
+        Robot::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// Parse and validate robot TOML text, its `[model]` table included; `path` names it in
+    /// messages.
+    pub fn from_toml_str(text: &str, path: &str) -> Result<Robot> {
+        let mut robot = Robot::geometry_from_toml_str(text, path)?;
+        robot.model = read(&robot, text, path)?;
+        Ok(robot)
+    }
 }
 
 /// Read and check the `[model]` table of robot file `text` for `robot` (already read without it).
@@ -344,43 +343,9 @@ pub fn file_ranges(robot: &Robot, ranges: &[[f64; 2]]) -> Vec<[f64; 2]> {
         .collect()
 }
 
-/// The `[model]` table of a record, as written to a robot file.
+/// The `[model]` table of a record, as written to a robot file ([`ModelRecord::to_table`]).
 pub fn table(_robot: &Robot, rec: &ModelRecord) -> toml::Table {
-    let mut t = toml::Table::new();
-    t.insert("terms".into(), rec.spec.to_string().into());
-    if let Some(g) = rec.gravity {
-        t.insert(
-            "gravity".into(),
-            toml::Value::Array(g.iter().map(|v| (*v).into()).collect()),
-        );
-    }
-    if let Some((m, c)) = rec.payload {
-        let mut p = toml::Table::new();
-        p.insert("mass".into(), m.into());
-        p.insert(
-            "com".into(),
-            toml::Value::Array(c.iter().map(|v| (*v).into()).collect()),
-        );
-        t.insert("payload".into(), p.into());
-    }
-    if let Some(ranges) = &rec.ranges {
-        t.insert(
-            "ranges".into(),
-            toml::Value::Array(
-                ranges
-                    .iter()
-                    .map(|r| toml::Value::Array(vec![r[0].into(), r[1].into()]))
-                    .collect(),
-            ),
-        );
-        let c: toml::Table = rec
-            .coefficients
-            .iter()
-            .map(|(k, v)| (k.clone(), toml::Value::from(*v)))
-            .collect();
-        t.insert("coefficients".into(), c.into());
-    }
-    t
+    rec.to_table()
 }
 
 /// The record of a fitted model (file units).

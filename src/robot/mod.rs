@@ -6,8 +6,10 @@
 
 pub mod ets;
 mod logs;
+pub mod model_record;
 pub mod names;
 mod schema;
+pub mod spec;
 pub mod ur_yaml;
 pub mod urdf;
 
@@ -157,7 +159,7 @@ pub struct Robot {
     pub urdf: Option<urdf::UrdfNames>,
     /// The `[model]` table: non-geometric terms and, when calibrated, their coefficients
     /// ([`crate::model::record`]).
-    pub model: Option<crate::model::record::ModelRecord>,
+    pub model: Option<model_record::ModelRecord>,
     /// The file this robot was read from (for messages).
     pub path: String,
 }
@@ -233,16 +235,6 @@ impl Ctx<'_> {
 pub const MAX_JOINTS: usize = 64;
 
 impl Robot {
-    /// Read and validate a robot file: kincal TOML, or a URDF file (`.urdf`, see
-    /// [`Robot::from_urdf_arg`]).
-    pub fn from_file(path: &Path) -> Result<Robot> {
-        if let Some(r) = Robot::from_urdf_arg(path) {
-            return r;
-        }
-        let text = crate::io::csvlog::read_text_file(path)?;
-        Robot::from_toml_str(&text, &path.display().to_string())
-    }
-
     /// A URDF given where a robot file is expected: `MODEL.urdf` (the chain from the root link to
     /// the only leaf), `MODEL.urdf#TIP` (to link TIP) or `MODEL.urdf#BASE:TIP`. `None` when the
     /// path does not name a `.urdf` file (so it is read as TOML).
@@ -281,8 +273,9 @@ impl Robot {
         }))
     }
 
-    /// Parse and validate robot TOML text; `path` names it in messages.
-    pub fn from_toml_str(text: &str, path: &str) -> Result<Robot> {
+    /// Parse and validate robot TOML text but for its `[model]` table (left `None`; the whole
+    /// file is read by `Robot::from_toml_str`, in `model::record`); `path` names it in messages.
+    pub fn geometry_from_toml_str(text: &str, path: &str) -> Result<Robot> {
         let ctx = Ctx { path, text };
         let raw: RobotToml = toml::from_str(text).map_err(|e| {
             let (l, c) = e.span().map_or((1, 1), |s| line_col(text, s.start));
@@ -528,13 +521,12 @@ impl Robot {
                 Some(names)
             }
         };
-        let mut robot = Robot {
+        let robot = Robot {
             identify,
             urdf,
             ..robot
         };
         robot.check_nominal_record(&ctx)?;
-        robot.model = crate::model::record::read(&robot, text, path)?;
         Ok(robot)
     }
 
@@ -1016,10 +1008,7 @@ impl Robot {
                 .map(|p| IdentifyOut { params: p.clone() }),
             calibration: self.calibration.clone(),
             urdf: self.urdf.as_ref().map(|u| u.to_toml()),
-            model: self
-                .model
-                .as_ref()
-                .map(|m| crate::model::record::table(self, m)),
+            model: self.model.as_ref().map(|m| m.to_table()),
         };
         toml::to_string(&out).expect("robot serialises")
     }
