@@ -112,9 +112,22 @@ pub struct Rank {
 /// factor `R` of `A_kept = Q R`. A dependent column `c` is then `Q d` up to its small residual,
 /// `d` its projections, so its least-squares combination of the kept columns is `R^-1 d`: one
 /// triangular solve per dependent column instead of a factorisation of the kept columns each time.
+///
+/// Above [`WIDE`] columns (models with map terms) the same decisions are taken from the Gram
+/// matrix in double-double arithmetic ([`super::gram_rank`]), which exploits the sparse map
+/// columns and costs a small part of the Gram-Schmidt's two passes per column.
 pub fn rank(jac: &DMatrix<f64>, names: &[String], priority: &[usize], tolerance: f64) -> Rank {
     let norms = column_norms(jac);
-    let steps = orthogonalise(jac, &norms, priority, tolerance);
+    let steps = if jac.ncols() > WIDE {
+        orthogonalise_gram(jac, &norms, priority, tolerance)
+    } else {
+        orthogonalise(jac, &norms, priority, tolerance)
+    };
+    rank_of(steps, names)
+}
+
+/// The [`Rank`] of the steps of an orthogonalisation.
+fn rank_of(steps: Vec<(usize, Step)>, names: &[String]) -> Rank {
     let mut r_cols: Vec<Vec<f64>> = Vec::new();
     let mut kept: Vec<usize> = Vec::new();
     let mut unident = Vec::new();
@@ -174,6 +187,35 @@ fn orthogonalise(
     } else {
         orthogonalise_on_one(jac, norms, priority, tolerance)
     }
+}
+
+/// The decisions of [`orthogonalise`] from the Gram matrix of the unit columns in
+/// double-double arithmetic ([`super::gram_rank`]).
+fn orthogonalise_gram(
+    jac: &DMatrix<f64>,
+    norms: &[f64],
+    priority: &[usize],
+    tolerance: f64,
+) -> Vec<(usize, Step)> {
+    use super::gram_rank::Decision;
+    let cols: Vec<Vec<f64>> = priority
+        .iter()
+        .filter(|&&c| !is_zero(norms, c))
+        .map(|&c| (jac.column(c) / norms[c]).iter().copied().collect())
+        .collect();
+    let mut decided = super::gram_rank::decide(&cols, jac.nrows(), tolerance).into_iter();
+    priority
+        .iter()
+        .map(|&c| {
+            if is_zero(norms, c) {
+                return (c, Step::Zero);
+            }
+            match decided.next().expect("one decision per live column") {
+                Decision::Kept(r) => (c, Step::Kept(r)),
+                Decision::Dependent(p) => (c, Step::Dependent(p)),
+            }
+        })
+        .collect()
 }
 
 /// Columns from which [`orthogonalise`] uses a second thread.
@@ -657,6 +699,63 @@ mod tests {
                 Step::Dependent(r) => (*c, 2, r.iter().map(|v| v.to_bits()).collect()),
             })
             .collect()
+    }
+
+    #[test]
+    fn the_gram_decisions_and_reasons_are_the_gram_schmidt_ones() {
+        // A wide Jacobian like a spline model's: dense chain-like columns, sparse spline
+        // columns (four non-zero per row, a partition of unity: their sum moves with the
+        // constant column), zero columns, exact and near dependencies away from the tolerance,
+        // and a long dependency that needs a combination.
+        let mut state = 9u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let rows = 900;
+        let (nd, knots) = (24, 90);
+        let cols = nd + knots + 6;
+        let mut jac = DMatrix::zeros(rows, cols);
+        for i in 0..rows {
+            for c in 0..nd {
+                jac[(i, c)] = next() * 10f64.powi((c % 5) as i32 - 2);
+            }
+            jac[(i, 0)] = 1.0; // the constant column
+            let t = (i as f64 * 0.37).rem_euclid(1.0) * (knots - 3) as f64;
+            let k = t.floor() as usize;
+            let u = t - k as f64;
+            let b = [
+                (1.0 - u).powi(3) / 6.0,
+                (3.0 * u.powi(3) - 6.0 * u * u + 4.0) / 6.0,
+                (-3.0 * u.powi(3) + 3.0 * u * u + 3.0 * u + 1.0) / 6.0,
+                u.powi(3) / 6.0,
+            ];
+            for (j, v) in b.iter().enumerate() {
+                jac[(i, nd + k + j)] = *v * 3.0;
+            }
+            let e = nd + knots;
+            jac[(i, e)] = 2.0 * jac[(i, 3)] - jac[(i, 5)]; // exactly dependent
+            jac[(i, e + 1)] = jac[(i, 7)] + 1e-9 * next(); // nearly dependent
+            jac[(i, e + 2)] = jac[(i, 8)] + 1e-3 * next(); // independent
+            jac[(i, e + 4)] = jac[(i, 1)] + jac[(i, 2)] + jac[(i, 4)] + jac[(i, 6)] + jac[(i, 9)];
+        }
+        let names: Vec<String> = (0..cols).map(|c| format!("p{c}")).collect();
+        let priority: Vec<usize> = (0..cols).collect();
+        let norms = column_norms(&jac);
+        let gram = rank_of(orthogonalise_gram(&jac, &norms, &priority, 1e-6), &names);
+        let gs = rank_of(orthogonalise(&jac, &norms, &priority, 1e-6), &names);
+        assert_eq!(gram.identifiable, gs.identifiable);
+        assert_eq!(gram.unidentifiable, gs.unidentifiable);
+        let why: Vec<&str> = gs.unidentifiable.iter().map(|u| u.why.as_str()).collect();
+        assert!(
+            why.iter()
+                .any(|w| w.starts_with("moves with a combination of")),
+            "{why:?}"
+        );
+        assert!(why.contains(&"does not affect the measurements"), "{why:?}");
+        assert!(gs.unidentifiable.len() >= 5, "{why:?}");
     }
 
     #[test]

@@ -13,11 +13,13 @@
 pub mod abc;
 pub mod cholesky;
 pub mod de;
+mod gram_rank;
 pub mod gsa;
 pub mod identifiability;
 pub mod linear;
 pub mod lm;
 pub mod metaheuristic;
+mod normal;
 pub mod pso;
 pub mod robust;
 pub mod solver;
@@ -88,6 +90,18 @@ pub use crate::parallel::{chunks, map_chunks, threads, CHUNK_BLOCKS};
 /// The result is deterministic and the same on every machine: the chunks are fixed
 /// ([`map_chunks`]) and summed in order.
 pub fn normal_equations(problem: &dyn Problem, x: &[f64]) -> Normal {
+    if problem.dim() >= normal::WIDE {
+        if let Some(ne) = normal::normal_equations(problem, x, threads()) {
+            return ne;
+        }
+    }
+    normal_equations_by_blocks(problem, x)
+}
+
+/// [`normal_equations`] block by block, each chunk on one core: the reference the wide path
+/// ([`normal`]) reproduces to the bit, and the path of narrow problems and of blocks with values
+/// that are not finite.
+fn normal_equations_by_blocks(problem: &dyn Problem, x: &[f64]) -> Normal {
     let n = problem.dim();
     let parts: Vec<Normal> = map_chunks(problem.blocks(), |range| {
         // Upper triangle accumulated in a flat buffer, mirrored at the end.
