@@ -98,49 +98,106 @@ struct Part {
 impl Part {
     fn of(problem: &dyn Problem, x: &[f64], range: Range<usize>, lay: &Layout) -> Part {
         let n = problem.dim();
-        let p = lay.padded;
         let ns = lay.sparse.len();
         let mut part = Part {
             finite: true,
             ..Part::default()
         };
-        // Which sparse columns are non-zero in some row of the block, as a list.
-        let mut any = vec![false; ns];
+        // Which columns are non-zero in some row of the block, and their list among the sparse.
+        let mut any = vec![0u8; n];
         let mut list: Vec<usize> = vec![0; ns];
         problem.eval(x, range, true, &mut |_, r, jac| {
-            let row0 = part.r.len();
-            let k = r.len();
-            let sp0 = part.sp.len();
-            let val0 = part.val.len();
-            part.r.extend_from_slice(r);
-            let mut finite = r.iter().all(|v| v.is_finite());
-            any.fill(false);
-            for row in jac.chunks(n).take(k) {
-                finite &= row.iter().all(|v| v.is_finite());
-                let at = part.d.len();
-                part.d.resize(at + p, 0.0);
-                for (dst, &c) in part.d[at..].iter_mut().zip(&lay.dense) {
-                    *dst = row[c];
-                }
-                for (m, &c) in any.iter_mut().zip(&lay.sparse) {
-                    *m |= row[c] != 0.0;
-                }
-            }
-            let mut count = 0;
-            for (si, &m) in any.iter().enumerate() {
-                list[count] = si;
-                count += m as usize;
-            }
-            for &si in &list[..count] {
-                let c = lay.sparse[si];
-                part.sp.push(si);
-                part.val.extend((0..k).map(|a| jac[a * n + c]));
-            }
-            part.finite &= finite;
-            part.blocks.push((row0, k, sp0, count, val0));
+            part.push(r, jac, n, lay, &mut any, &mut list);
         });
         part
     }
+
+    /// Add one block (`r`, row-major `jac` of `n` columns); `any` and `list` are scratch.
+    fn push(
+        &mut self,
+        r: &[f64],
+        jac: &[f64],
+        n: usize,
+        lay: &Layout,
+        any: &mut [u8],
+        list: &mut [usize],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor supports AVX2, checked just above.
+            unsafe { self.push_avx2(r, jac, n, lay, any, list) };
+            return;
+        }
+        self.push_loops(r, jac, n, lay, any, list);
+    }
+
+    /// [`Part::push`] compiled for AVX2 (the caller checks the processor has it).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn push_avx2(
+        &mut self,
+        r: &[f64],
+        jac: &[f64],
+        n: usize,
+        lay: &Layout,
+        any: &mut [u8],
+        list: &mut [usize],
+    ) {
+        self.push_loops(r, jac, n, lay, any, list);
+    }
+
+    /// The loops of [`Part::push`].
+    #[inline(always)]
+    fn push_loops(
+        &mut self,
+        r: &[f64],
+        jac: &[f64],
+        n: usize,
+        lay: &Layout,
+        any: &mut [u8],
+        list: &mut [usize],
+    ) {
+        let p = lay.padded;
+        let row0 = self.r.len();
+        let k = r.len();
+        let sp0 = self.sp.len();
+        let val0 = self.val.len();
+        self.r.extend_from_slice(r);
+        let mut finite = all_finite(r);
+        any.fill(0);
+        for row in jac.chunks(n).take(k) {
+            finite &= all_finite(row);
+            let at = self.d.len();
+            self.d.resize(at + p, 0.0);
+            for (dst, &c) in self.d[at..].iter_mut().zip(&lay.dense) {
+                *dst = row[c];
+            }
+            for (m, &v) in any.iter_mut().zip(row) {
+                *m |= (v != 0.0) as u8;
+            }
+        }
+        let mut count = 0;
+        for (si, &c) in lay.sparse.iter().enumerate() {
+            list[count] = si;
+            count += any[c] as usize;
+        }
+        for &si in &list[..count] {
+            let c = lay.sparse[si];
+            self.sp.push(si);
+            self.val.extend((0..k).map(|a| jac[a * n + c]));
+        }
+        self.finite &= finite;
+        self.blocks.push((row0, k, sp0, count, val0));
+    }
+}
+
+/// Whether every value of `v` is finite (its exponent bits not all ones), without branches.
+#[inline(always)]
+fn all_finite(v: &[f64]) -> bool {
+    const EXP: u64 = 0x7ff0_0000_0000_0000;
+    v.iter()
+        .fold(0u64, |f, x| f | ((x.to_bits() & EXP) == EXP) as u64)
+        == 0
 }
 
 /// One worker's accumulators for a chunk (only its own entries are written).
@@ -436,37 +493,42 @@ pub(crate) fn normal_equations(problem: &dyn Problem, x: &[f64], workers: usize)
             }
         }
     }
-    for c in 0..chunks.len() {
+    let mut by_worker: Vec<_> = per_worker.into_iter().map(Vec::into_iter).collect();
+    for _ in &chunks {
+        let sums: Vec<Sums> = by_worker
+            .iter_mut()
+            .map(|w| w.next().expect("one sum per chunk and worker"))
+            .collect();
         // Symmetric: the column-major slice is written at (a, b) and (b, a) alike.
         let mut m = vec![0.0; n * n];
         let mut jtr = DVector::zeros(n);
         for (i, &a) in lay.dense.iter().enumerate() {
             for (j, &b) in lay.dense.iter().enumerate().skip(i) {
-                let v = per_worker[owner[i * p + j]][c].dd[i * p + j];
+                let v = sums[owner[i * p + j]].dd[i * p + j];
                 m[a * n + b] = v;
                 m[b * n + a] = v;
             }
-            jtr[a] = per_worker[0][c].rd[i];
+            jtr[a] = sums[0].rd[i];
         }
         for (si, &s) in lay.sparse.iter().enumerate() {
-            let sums = &per_worker[si % workers][c];
+            let own_sums = &sums[si % workers];
             for (i, &a) in lay.dense.iter().enumerate() {
-                let v = sums.sd[si * p + i];
+                let v = own_sums.sd[si * p + i];
                 m[s * n + a] = v;
                 m[a * n + s] = v;
             }
             let own = si / workers;
             for (sj, &b) in lay.sparse.iter().enumerate().skip(si) {
-                let v = sums.ss[own * ns + sj];
+                let v = own_sums.ss[own * ns + sj];
                 m[s * n + b] = v;
                 m[b * n + s] = v;
             }
-            jtr[s] = sums.rs[si];
+            jtr[s] = own_sums.rs[si];
         }
         total.jtj += DMatrix::from_vec(n, n, m);
         total.jtr += jtr;
-        total.ssr += per_worker[0][c].ssr;
-        total.rows += per_worker[0][c].rows;
+        total.ssr += sums[0].ssr;
+        total.rows += sums[0].rows;
     }
     Some(total)
 }
