@@ -19,41 +19,6 @@ use std::time::Instant;
 
 const SAMPLES: usize = 5;
 
-/// CPU seconds (user + sys) of the waited-for children so far.
-#[cfg(target_os = "linux")]
-fn children_cpu() -> f64 {
-    #[repr(C)]
-    struct Timeval {
-        sec: i64,
-        usec: i64,
-    }
-    #[repr(C)]
-    struct Rusage {
-        utime: Timeval,
-        stime: Timeval,
-        rest: [i64; 14],
-    }
-    extern "C" {
-        fn getrusage(who: i32, usage: *mut Rusage) -> i32;
-    }
-    let mut u = Rusage {
-        utime: Timeval { sec: 0, usec: 0 },
-        stime: Timeval { sec: 0, usec: 0 },
-        rest: [0; 14],
-    };
-    // SAFETY: `u` is a valid, writable struct rusage (two timevals and 14 longs on 64-bit Linux).
-    let rc = unsafe { getrusage(-1, &mut u) }; // RUSAGE_CHILDREN
-    assert_eq!(rc, 0, "getrusage");
-    let t = |v: &Timeval| v.sec as f64 + v.usec as f64 * 1e-6;
-    t(&u.utime) + t(&u.stime)
-}
-
-/// Without the child clock, wall time stands in.
-#[cfg(not(target_os = "linux"))]
-fn children_cpu() -> f64 {
-    f64::NAN
-}
-
 fn kincal() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_kincal"));
     c.current_dir(env!("CARGO_MANIFEST_DIR")).arg("--quiet");
@@ -76,10 +41,10 @@ fn median(mut make: impl FnMut() -> Command) -> (f64, f64) {
     let mut cpu = Vec::new();
     for _ in 0..SAMPLES {
         let mut cmd = make();
-        let (c, w) = (children_cpu(), Instant::now());
+        let (c, w) = (common::children_cpu(), Instant::now());
         run(&mut cmd);
         wall.push(w.elapsed().as_secs_f64());
-        cpu.push(children_cpu() - c);
+        cpu.push(common::children_cpu() - c);
     }
     wall.sort_by(f64::total_cmp);
     cpu.sort_by(f64::total_cmp);

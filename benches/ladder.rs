@@ -17,6 +17,13 @@
 //! of main 41498b6: 0.92 CPU s for the 388-parameter fit, 3.4 CPU s, the lower end of its range,
 //! for series A's 459-coefficient fit on its 2,382 real points).
 //!
+//! Then the same fixed models on the real data they were chosen on: the release binary (`identify
+//! --train 0.2 --seed 0`, the whole CLI process, median of the samples, wall and CPU of the
+//! child) on datasets/ur10-ipa/series_a_grid.csv (2,382 training points) with series A's chosen
+//! terms without and with `+tilt` (459 and 479 identified coefficients), each against a plain
+//! geometric fit of the same points and the last figure recorded for it in docs/benchmarks.md
+//! (quiet machine: 1.84 s and 2.6 s wall on main 208364c).
+//!
 //! The truth: robots/ur10.toml with geometric errors, an unknown measurement frame, joint-angle
 //! errors of gear orders on joints 1-3 (tens of arcseconds) and a gravity deflection of joints
 //! 2 and 3, measured with 0.02 mm noise, at joints drawn uniformly over the ranges of the UR10
@@ -52,6 +59,62 @@ const PREVIOUS_FIXED_CPU_S: f64 = 0.92;
 /// The last recorded CPU seconds of [`WIDEST`], on the 2,382 real points of series A (the same
 /// table: 3.4-4.5 s, the lower end taken).
 const PREVIOUS_WIDEST_CPU_S: f64 = 3.4;
+
+/// [`WIDEST`] with link tilts: the model `--model auto` chooses on series A (479 coefficients).
+const WIDEST_TILT: &str = "geometric+compliance+tilt+harmonics:8,17,23,25@1+harmonics:6,10,14,17,24,29@2+harmonics:8,17@3+spline:2@1-3,5";
+
+/// The last recorded wall seconds of [`WIDEST`] and [`WIDEST_TILT`] on series A through the CLI
+/// (docs/benchmarks.md, main 208364c, quiet machine).
+const PREVIOUS_REAL_WALL_S: [f64; 2] = [1.84, 2.6];
+
+/// Median (wall s, CPU s) of `samples` runs of `kincal identify` on 20 % of series A with
+/// `--model model` (none: the geometric fit), and the identified parameter count.
+fn real_fit(samples: usize, model: Option<&str>) -> (f64, f64, usize) {
+    let dir = std::env::temp_dir().join(format!("kincal-ladder-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temporary directory");
+    let (mut wall, mut cpu) = (Vec::new(), Vec::new());
+    let mut count = 0;
+    for _ in 0..samples {
+        let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_kincal"));
+        cmd.current_dir(env!("CARGO_MANIFEST_DIR")).args([
+            "identify",
+            "--quiet",
+            "--robot",
+            "robots/ur10.toml",
+            "--columns",
+            "datasets/ur10-ipa/format.toml",
+            "--train",
+            "0.2",
+            "--seed",
+            "0",
+        ]);
+        if let Some(m) = model {
+            cmd.args(["--model", m]);
+        }
+        let report = dir.join("report.json");
+        cmd.arg("-o")
+            .arg(dir.join("cal.toml"))
+            .arg("--report")
+            .arg(&report)
+            .arg("datasets/ur10-ipa/series_a_grid.csv");
+        let (c, w) = (common::children_cpu(), std::time::Instant::now());
+        let out = cmd.output().expect("kincal runs");
+        wall.push(w.elapsed().as_secs_f64());
+        cpu.push(common::children_cpu() - c);
+        assert!(
+            out.status.success(),
+            "{cmd:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = std::fs::read_to_string(&report).expect("the report");
+        let json: serde_json::Value = serde_json::from_str(&text).expect("JSON");
+        count = json["parameters"].as_array().map_or(0, |a| a.len());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    wall.sort_by(f64::total_cmp);
+    cpu.sort_by(f64::total_cmp);
+    (wall[samples / 2], cpu[samples / 2], count)
+}
 
 /// Joint ranges (deg) of the UR10 ipa series A.
 const RANGES_DEG: [[f64; 2]; 6] = [
@@ -178,4 +241,29 @@ fn main() {
         lad_cpu / PREVIOUS_LADDER_CPU_S
     );
     println!("chosen: {chosen}");
+    // The real series A through the CLI.
+    let (geo_w, geo_c, geo_n) = real_fit(samples, None);
+    println!();
+    println!(
+        "UR10 series A, --train 0.2 (2,382 points), kincal identify (whole process), median of {samples}"
+    );
+    println!(
+        "{:<28} {:>8} {:>8} {:>12} {:>18}",
+        "fit", "CPU s", "wall s", "wall/geometric", "wall/last recorded"
+    );
+    println!(
+        "{:<28} {geo_c:8.3} {geo_w:8.3} {:>12} {:>18}",
+        format!("geometric, {geo_n} parameters"),
+        "1.0",
+        "-"
+    );
+    for (model, last) in [WIDEST, WIDEST_TILT].iter().zip(PREVIOUS_REAL_WALL_S) {
+        let (w, c, k) = real_fit(samples, Some(model));
+        println!(
+            "{:<28} {c:8.3} {w:8.3} {:12.1} {:18.2}",
+            format!("fixed, {k} parameters"),
+            w / geo_w,
+            w / last
+        );
+    }
 }

@@ -101,3 +101,38 @@ pub fn bench_meta(n: usize) -> kincal::measure::logs::LogMeta {
         ..Default::default()
     }
 }
+
+/// CPU seconds (user + sys) of the waited-for children so far.
+#[cfg(target_os = "linux")]
+pub fn children_cpu() -> f64 {
+    #[repr(C)]
+    struct Timeval {
+        sec: i64,
+        usec: i64,
+    }
+    #[repr(C)]
+    struct Rusage {
+        utime: Timeval,
+        stime: Timeval,
+        rest: [i64; 14],
+    }
+    extern "C" {
+        fn getrusage(who: i32, usage: *mut Rusage) -> i32;
+    }
+    let mut u = Rusage {
+        utime: Timeval { sec: 0, usec: 0 },
+        stime: Timeval { sec: 0, usec: 0 },
+        rest: [0; 14],
+    };
+    // SAFETY: `u` is a valid, writable struct rusage (two timevals and 14 longs on 64-bit Linux).
+    let rc = unsafe { getrusage(-1, &mut u) }; // RUSAGE_CHILDREN
+    assert_eq!(rc, 0, "getrusage");
+    let t = |v: &Timeval| v.sec as f64 + v.usec as f64 * 1e-6;
+    t(&u.utime) + t(&u.stime)
+}
+
+/// Without the child clock, wall time stands in.
+#[cfg(not(target_os = "linux"))]
+pub fn children_cpu() -> f64 {
+    f64::NAN
+}
