@@ -455,17 +455,34 @@ fn stream_log(
     log.write_str(&header)?;
     let labels_block: Option<Vec<String>> =
         label.map(|l| vec![l.to_string(); count.min(STREAM_BLOCK)]);
-    let mut from = 0;
-    while from < count {
-        let n = STREAM_BLOCK.min(count - from);
-        let block = configs(from, n);
-        let labels = Labels {
-            first_id: from + 1,
-            regions: labels_block.as_deref().map(|l| &l[..n]),
-        };
-        log.write_str(&rows(&block, &labels))?;
-        from += n;
-    }
+    // A block's text is written by a second thread while the next block is simulated (at most
+    // one block waits), in order.
+    let sink = &mut log;
+    std::thread::scope(|s| -> Result<()> {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<String>(1);
+        let writer = s.spawn(move || -> Result<()> {
+            for text in rx {
+                sink.write_str(&text)?;
+            }
+            Ok(())
+        });
+        let mut from = 0;
+        while from < count {
+            let n = STREAM_BLOCK.min(count - from);
+            let block = configs(from, n);
+            let labels = Labels {
+                first_id: from + 1,
+                regions: labels_block.as_deref().map(|l| &l[..n]),
+            };
+            // A send fails only when the writer stopped on an error, which its join returns.
+            if tx.send(rows(&block, &labels)).is_err() {
+                break;
+            }
+            from += n;
+        }
+        drop(tx);
+        writer.join().expect("log writer thread")
+    })?;
     let truth_out = match a.truth.as_deref() {
         Some(p) => {
             let mut o = Output::create(OutputTarget::from_option(Some(p)))?;

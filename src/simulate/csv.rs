@@ -35,145 +35,148 @@ fn header(robot: &Robot, extra: &[&str], region: bool) -> String {
 }
 
 /// Append `v` exactly as [`fmt_num`] writes it, without its intermediate allocations and
-/// without Rust's exact fixed-precision formatting for the common fixed-point case.
+/// without Rust's general float formatting for the common fixed-point case.
 ///
-/// `fmt_num` rounds the exact binary value `x` to `decimals` decimal places. Here the shortest
-/// decimal `d` that reads back as `x` (Ryu: Adams, "Ryu: fast float-to-string conversion",
-/// PLDI 2018, `ryu` crate) is rounded instead, which gives the same digits: `d` and `x` lie
-/// within half a unit in the last place of each other, far below half a unit of the 12th
-/// significant digit, so a rounding midpoint `m` (one digit more than is kept) strictly between
-/// them would read back as `x` too, and would be shorter than `d` or as short and closer to `x`,
-/// which Ryu's `d` is not. Only when `d` is itself such a midpoint (its last digit a 5 just past
-/// the kept ones) does the side `x` lies on decide, and that case goes through `fmt_num`.
+/// `fmt_num` writes `x = |v|` with `10^-6 <= x < 10^15` rounded to `d = 11 - floor(log10 x)`
+/// decimal places (at least 0), trailing zeros and a bare point trimmed. Rust's `{:.d}` rounds
+/// the exact binary value correctly, and so does this function, in integers: `x = m 2^-s`
+/// exactly (`m` the 53-bit significand; `s > 0` in this range), so `x 10^d = m 10^d / 2^s` with
+/// `m 10^d < 2^110` exact in a `u128`, and the quotient rounded by its remainder against half of
+/// `2^s`. An exact tie (the remainder exactly half), where the rounding rule of the formatter
+/// would decide, goes through `fmt_num`, as does every other number (zero, non-finite, outside
+/// the range). `floor(log10 x)` is found from a table of powers of ten; within a relative
+/// `10^-9` of a power of ten it is `fmt_num`'s own `log10().floor()`, elsewhere the two agree,
+/// since `log10` is then more than `4 10^-10` from an integer, far beyond its error of an ulp.
 pub fn write_num(out: &mut String, v: f64) {
-    if v == 0.0 || !v.is_finite() {
-        out.push_str(&fmt_num(v));
-        return;
-    }
-    let exp = v.abs().log10().floor() as i32;
-    if !(-6..15).contains(&exp) {
-        out.push_str(&fmt_num(v));
-        return;
-    }
-    let decimals = (crate::io::SIGNIFICANT_DIGITS - 1 - exp).max(0);
-    let mut buf = ryu::Buffer::new();
-    if !write_rounded(out, buf.format_finite(v), decimals) {
-        out.push_str(&fmt_num(v));
+    let mut buf = [0u8; 40];
+    match write_fixed(&mut buf, v) {
+        Some(len) => out.push_str(std::str::from_utf8(&buf[..len]).expect("ASCII digits")),
+        None => out.push_str(&fmt_num(v)),
     }
 }
 
-/// Append the Ryu output `s` (`-1.25e-7`, `123.5`, `1e16` ...) rounded half up to `decimals`
-/// decimal places in fixed notation, trailing zeros and a bare decimal point trimmed. Returns
-/// false, appending nothing, when `s` is a midpoint of that rounding (see [`write_num`]).
-fn write_rounded(out: &mut String, s: &str, decimals: i32) -> bool {
-    let (neg, s) = match s.strip_prefix('-') {
-        Some(rest) => (true, rest),
-        None => (false, s),
-    };
-    let (mant, e10) = match s.split_once(['e', 'E']) {
-        Some((m, e)) => match e.parse::<i32>() {
-            Ok(e) => (m, e),
-            Err(_) => return false,
-        },
-        None => (s, 0),
-    };
-    // Digits without the point; the value is 0.DIGITS x 10^point.
-    let mut digits = [0u8; 40];
-    let mut len = 0usize;
-    let mut int_len = mant.len() as i32;
-    for (i, b) in mant.bytes().enumerate() {
-        if b == b'.' {
-            int_len = i as i32;
-        } else if b.is_ascii_digit() {
-            if len == digits.len() {
-                return false;
-            }
-            digits[len] = b - b'0';
-            len += 1;
-        } else {
-            return false;
-        }
+/// `10^k` for `k` in `0..=19`.
+const POW10: [u64; 20] = {
+    let mut p = [1u64; 20];
+    let mut k = 1;
+    while k < 20 {
+        p[k] = p[k - 1] * 10;
+        k += 1;
     }
-    let lead = digits[..len].iter().take_while(|d| **d == 0).count();
-    let mut point = int_len + e10 - lead as i32;
-    digits.copy_within(lead..len, 0);
-    len -= lead;
-    while len > 0 && digits[len - 1] == 0 {
-        len -= 1;
+    p
+};
+
+/// The nearest doubles to `10^k` for `k` in `-6..=15` (exact from `10^0` on).
+const POW10_F64: [f64; 22] = [
+    1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10,
+    1e11, 1e12, 1e13, 1e14, 1e15,
+];
+
+/// `floor(log10 x)` for `x` in `[10^-6, 10^15)` as `fmt_num` computes it, or `None` outside;
+/// `biased` is the biased binary exponent of `x`.
+fn decimal_exponent(x: f64, biased: i32) -> Option<i32> {
+    if !(POW10_F64[0] * (1.0 - 1e-9)..POW10_F64[21] * (1.0 + 1e-9)).contains(&x) {
+        return None;
     }
-    if len == 0 {
-        return false;
-    }
-    // Keep the digits down to `decimals` places.
-    let keep = point + decimals;
-    if (len as i32) > keep {
-        if keep < 1 {
-            return false;
-        }
-        let keep = keep as usize;
-        let next = digits[keep];
-        if next == 5 && len == keep + 1 {
-            return false;
-        }
-        len = keep;
-        if next >= 5 {
-            let mut i = len;
-            loop {
-                if i == 0 {
-                    digits.copy_within(0..len, 1);
-                    digits[0] = 1;
-                    len += 1;
-                    point += 1;
-                    break;
-                }
-                i -= 1;
-                if digits[i] == 9 {
-                    digits[i] = 0;
-                } else {
-                    digits[i] += 1;
-                    break;
-                }
-            }
-        }
-        while len > 0 && digits[len - 1] == 0 {
-            len -= 1;
-        }
-    }
-    // The text is built on the stack and appended at once.
-    let mut text = [0u8; 64];
-    let mut w = 0;
-    let mut put = |b: u8| {
-        if w < text.len() {
-            text[w] = b;
-        }
-        w += 1;
-    };
-    if neg {
-        put(b'-');
-    }
-    if point <= 0 {
-        put(b'0');
-        put(b'.');
-        for _ in 0..-point {
-            put(b'0');
-        }
-        for d in &digits[..len] {
-            put(b'0' + d);
-        }
+    // floor(log10 2^e) (78913 / 2^18 is log10 2 to 6 digits, exact for |e| < 1650), then the
+    // power of ten above it decides: 2^e <= x < 2^(e+1) leaves k or k + 1.
+    let k = ((biased - 1023) * 78913) >> 18;
+    let i = (k + 7).clamp(0, 21) as usize;
+    let i = if x >= POW10_F64[i] { i + 1 } else { i };
+    let near = |j: usize| j < POW10_F64.len() && (x - POW10_F64[j]).abs() <= POW10_F64[j] * 1e-9;
+    let k = if i == 0 || near(i) || near(i - 1) {
+        x.log10().floor() as i32
     } else {
-        let p = point as usize;
-        for (i, d) in digits.iter().enumerate().take(p.max(len)) {
-            if i == p {
-                put(b'.');
-            }
-            put(if i < len { b'0' + d } else { b'0' });
-        }
+        i as i32 - 7
+    };
+    (-6..15).contains(&k).then_some(k)
+}
+
+/// `v` as `fmt_num` writes it, into `buf`, for `10^-6 <= |v| < 10^15` without an exact rounding
+/// tie; the length written, or `None` (see [`write_num`]).
+fn write_fixed(buf: &mut [u8; 40], v: f64) -> Option<usize> {
+    if v == 0.0 || !v.is_finite() {
+        return None;
     }
-    match std::str::from_utf8(&text[..w.min(text.len())]) {
-        Ok(t) if w <= text.len() => out.push_str(t),
-        _ => return false,
+    let x = v.abs();
+    let bits = x.to_bits();
+    let biased = (bits >> 52) as i32;
+    if biased == 0 {
+        return None;
     }
-    true
+    let k = decimal_exponent(x, biased)?;
+    let d = (crate::io::SIGNIFICANT_DIGITS - 1 - k).max(0) as usize;
+    let m = (bits & ((1u64 << 52) - 1)) | (1u64 << 52);
+    let s = 1075 - biased;
+    if !(1..=120).contains(&s) {
+        return None;
+    }
+    let n = m as u128 * POW10[d] as u128;
+    let (mut q, r) = (n >> s, n & ((1u128 << s) - 1));
+    let half = 1u128 << (s - 1);
+    if r == half {
+        return None;
+    }
+    if r > half {
+        q += 1;
+    }
+    // The digits of q, the last d of them after the point (zeros before them when fewer).
+    let mut digits = [0u8; 20];
+    let len = write_int(&mut digits, u64::try_from(q).ok()?);
+    let digits = &digits[..len];
+    let mut w = 0;
+    if v < 0.0 {
+        buf[w] = b'-';
+        w += 1;
+    }
+    let int = len.saturating_sub(d);
+    if int == 0 {
+        buf[w] = b'0';
+        w += 1;
+    } else {
+        buf[w..w + int].copy_from_slice(&digits[..int]);
+        w += int;
+    }
+    let frac = &digits[int..];
+    let kept = frac.len() - frac.iter().rev().take_while(|&&c| c == b'0').count();
+    if kept > 0 {
+        buf[w] = b'.';
+        w += 1;
+        let zeros = d - frac.len();
+        buf[w..w + zeros].fill(b'0');
+        w += zeros;
+        buf[w..w + kept].copy_from_slice(&frac[..kept]);
+        w += kept;
+    }
+    Some(w)
+}
+
+/// The decimal digits of `n` at the start of `buf`; their count.
+fn write_int(buf: &mut [u8; 20], mut n: u64) -> usize {
+    const PAIRS: &[u8; 200] = b"0001020304050607080910111213141516171819\
+        2021222324252627282930313233343536373839\
+        4041424344454647484950515253545556575859\
+        6061626364656667686970717273747576777879\
+        8081828384858687888990919293949596979899";
+    let mut tmp = [0u8; 20];
+    let mut i = tmp.len();
+    while n >= 100 {
+        let p = (n % 100) as usize * 2;
+        n /= 100;
+        i -= 2;
+        tmp[i..i + 2].copy_from_slice(&PAIRS[p..p + 2]);
+    }
+    if n >= 10 {
+        let p = n as usize * 2;
+        i -= 2;
+        tmp[i..i + 2].copy_from_slice(&PAIRS[p..p + 2]);
+    } else {
+        i -= 1;
+        tmp[i] = b'0' + n as u8;
+    }
+    let len = tmp.len() - i;
+    buf[..len].copy_from_slice(&tmp[i..]);
+    len
 }
 
 fn push_num(out: &mut String, v: f64) {
@@ -209,9 +212,14 @@ fn rows(n: usize, row: impl Fn(usize, &mut String) + Sync) -> String {
     };
     let ranges = crate::solve::chunks(n, threads);
     let format = |r: std::ops::Range<usize>| {
-        let mut s = String::with_capacity(r.len() * 128);
-        for i in r {
+        // Room for the rows at the first one's length and a tenth more, so that the text is
+        // not copied while it grows.
+        let mut s = String::new();
+        for (k, i) in r.clone().enumerate() {
             row(i, &mut s);
+            if k == 0 {
+                s.reserve((s.len() + s.len() / 10 + 8) * r.len());
+            }
         }
         s
     };
@@ -224,11 +232,11 @@ fn rows(n: usize, row: impl Fn(usize, &mut String) + Sync) -> String {
             .into_iter()
             .map(|r| sc.spawn(move || format(r)))
             .collect();
-        let mut out = String::new();
-        for h in handles {
-            out.push_str(&h.join().expect("formatting thread"));
-        }
-        out
+        let parts: Vec<String> = handles
+            .into_iter()
+            .map(|h| h.join().expect("formatting thread"))
+            .collect();
+        parts.concat()
     })
 }
 
@@ -386,6 +394,28 @@ mod tests {
             let m: f64 = rng.gen_range(-1.0..1.0);
             m * 10f64.powi(rng.gen_range(-9..17))
         }));
+        // Every binary exponent of the fixed-point range, with random significands and signs.
+        specials.extend((0..200_000).map(|_| {
+            let biased: u64 = rng.gen_range(1000..1080);
+            let bits = (rng.gen::<u64>() & ((1 << 52) - 1)) | (biased << 52);
+            let v = f64::from_bits(bits);
+            if rng.gen() {
+                -v
+            } else {
+                v
+            }
+        }));
+        // Values around every power of ten of the range, a few ulps either side.
+        for e in -7..17 {
+            let p = 10f64.powi(e);
+            for d in 1..40u64 {
+                specials.push(f64::from_bits(p.to_bits() + d));
+                specials.push(f64::from_bits(p.to_bits() - d));
+            }
+            for rel in [1e-9, 1.0000001e-9, 0.999999e-9, 1e-12, 3e-10] {
+                specials.extend([p * (1.0 + rel), p * (1.0 - rel), -p * (1.0 + rel)]);
+            }
+        }
         for v in specials {
             let mut s = String::from("x");
             write_num(&mut s, v);

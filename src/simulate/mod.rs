@@ -190,7 +190,17 @@ pub fn points_with<R: Rng>(
 ) -> Points {
     let dof = truth.chain.joints;
     let load = |i: usize| payload.get(i).and_then(Option::as_ref);
-    let exact = par_map(configs.len(), |i| truth.fk_with(&configs[i], load(i)).p);
+    let exact: Vec<Vector3<f64>> = if truth.model.is_none() {
+        // The geometric robot through a compiled chain: `Chain::fk`'s numbers (the sign of an
+        // exact zero aside, which the log does not show: `fmt_num` writes both as 0).
+        crate::parallel::map_chunks(configs.len(), |r| {
+            let mut fk = crate::kinematics::Compiled::new(&truth.chain, &[]);
+            r.map(|i| fk.fk(&configs[i]).p).collect::<Vec<_>>()
+        })
+        .concat()
+    } else {
+        par_map(configs.len(), |i| truth.fk_with(&configs[i], load(i)).p)
+    };
     let mut out = Points::new(dof);
     out.q.reserve(configs.len() * dof);
     out.p.reserve(configs.len());
