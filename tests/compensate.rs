@@ -71,7 +71,7 @@ fn joint_compensation_writes_joints_that_reach_the_targets() {
     assert_eq!(out.len(), 6);
     assert_eq!(out.text_col("id").unwrap(), targets.text_col("id").unwrap());
     for i in 0..out.len() {
-        assert_eq!(out.text_col("status").unwrap()[i], "ok");
+        assert_eq!(&out.text_col("status").unwrap()[i], "ok");
         assert!(out.col("residual")[i] < 1e-6);
         let f = chain.fk(&cal.joints_in(&row_of(&out, &Q, i)));
         let want = pose_frame(&cal, row_of(&targets, &P, i).try_into().unwrap());

@@ -412,13 +412,13 @@ fn touches_on_the_default_planes_with_table_4_errors() {
     assert_eq!(labels.len(), 24);
     let (q, m) = read_points(&nominal, &text, false);
     for (i, (qi, mi)) in q.iter().zip(&m).enumerate() {
-        let (axis, offset) = match labels[i].as_str() {
+        let (axis, offset) = match &labels[i] {
             "x" => (0, -550.0),
             "y" => (1, 300.0),
             "z" => (2, -450.0),
             l => panic!("label {l}"),
         };
-        assert_eq!(labels[i], ["x", "y", "z"][i / 8]);
+        assert_eq!(&labels[i], ["x", "y", "z"][i / 8]);
         // On the plane under the true robot (to the CSV's 12 digits), and x, y, z is the
         // controller's nominal TCP, which is not.
         assert!((tc.fk(qi).p[axis] - offset).abs() < 1e-6);

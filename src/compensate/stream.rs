@@ -420,7 +420,7 @@ pub fn run_table(
             }
         };
         let o = comp.compensate(goal);
-        w.row(out, lno, ids.map(|v| v[i].as_str()), &o, comp.joints())
+        w.row(out, lno, ids.map(|v| &v[i]), &o, comp.joints())
             .map_err(io_err)?;
     }
     Ok(w.summary)

@@ -47,7 +47,7 @@ pub struct PoseRows {
 /// twice (input, at the second row).
 pub fn pose_rows(
     meta: &crate::measure::logs::LogMeta,
-    cycle: Option<&[String]>,
+    cycle: Option<&crate::io::TextColumn>,
 ) -> Result<Vec<PoseRows>> {
     let Some(ids) = &meta.ids else {
         return Err(Error::Usage(format!(
@@ -60,9 +60,9 @@ pub fn pose_rows(
     let mut out: Vec<PoseRows> = Vec::new();
     let mut index = std::collections::HashMap::new();
     for (i, id) in ids.iter().enumerate() {
-        let k = *index.entry(id.clone()).or_insert_with(|| {
+        let k = *index.entry(id).or_insert_with(|| {
             out.push(PoseRows {
-                id: id.clone(),
+                id: id.to_string(),
                 rows: Vec::new(),
                 cycles: Vec::new(),
             });
@@ -70,7 +70,7 @@ pub fn pose_rows(
         });
         let p = &mut out[k];
         let label = match cycle {
-            Some(c) => c[i].clone(),
+            Some(c) => c[i].to_string(),
             None => (p.rows.len() + 1).to_string(),
         };
         if let Some(j) = p.cycles.iter().position(|c| *c == label) {
@@ -257,7 +257,7 @@ pub fn analyse(
     models: &[ModelSpec],
     errs: &[PointErrors],
     data: &Measured,
-    cycle: Option<&[String]>,
+    cycle: Option<&crate::io::TextColumn>,
     units: Units,
 ) -> Result<Iso9283> {
     let groups = pose_rows(&data.meta, cycle)?;
@@ -637,7 +637,7 @@ mod tests {
         assert_eq!(g[0].rows, vec![0, 2]);
         assert_eq!(g[0].cycles, vec!["1", "2"]);
         assert_eq!(g[2].rows, vec![4]);
-        let c: Vec<String> = ["1", "1", "2", "1"].map(String::from).to_vec();
+        let c: crate::io::TextColumn = ["1", "1", "2", "1"].iter().collect();
         let err = pose_rows(&meta(&["A", "B", "A", "A"]), Some(&c)).unwrap_err();
         assert!(err.to_string().contains("t.csv:5") && err.to_string().contains("twice"));
         let no_ids = LogMeta {

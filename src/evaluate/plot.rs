@@ -398,7 +398,7 @@ fn summary_text(vals: &[f64], (unit, dec): (&str, usize), meta: &LogMeta, what: 
         }
     }
     let at = match &meta.ids {
-        Some(ids) => format!("id {}", ids[worst]),
+        Some(ids) => format!("id {}", &ids[worst]),
         None => format!("row {}", worst + 1),
     };
     format!(
@@ -734,13 +734,13 @@ mod tests {
         let mut m = LogMeta {
             source: "t".into(),
             lines: vec![2, 3, 4],
-            ids: Some(vec!["0".into(), "1".into(), "5".into()]),
+            ids: Some(["0", "1", "5"].iter().collect()),
             ..Default::default()
         };
         assert_eq!(x_values(&m), (vec![0.0, 1.0, 5.0], "id"));
-        m.ids = Some(vec!["0".into(), "2".into(), "1".into()]);
+        m.ids = Some(["0", "2", "1"].iter().collect());
         assert_eq!(x_values(&m), (vec![1.0, 2.0, 3.0], "row of the log"));
-        m.ids = Some(vec!["a".into(), "b".into(), "c".into()]);
+        m.ids = Some(["a", "b", "c"].iter().collect());
         assert_eq!(x_values(&m).1, "row of the log");
         m.ids = None;
         assert_eq!(x_values(&m).0, vec![1.0, 2.0, 3.0]);

@@ -625,7 +625,7 @@ fn meta_header(meta: &LogMeta) -> Vec<String> {
 fn meta_fields(meta: &LogMeta, i: usize) -> Vec<String> {
     let mut f = vec![(i + 1).to_string(), meta.lines[i].to_string()];
     if let Some(v) = &meta.ids {
-        f.push(v[i].clone());
+        f.push(v[i].to_string());
     }
     if let Some(v) = &meta.sets {
         f.push(set_name(v[i]).into());

@@ -842,7 +842,7 @@ pub fn identify(
         joints: &joints,
         outliers: &renumbered,
         lines: &outlier_meta.lines,
-        ids: outlier_meta.ids.as_deref(),
+        ids: outlier_meta.ids.as_ref(),
     };
     // Pushed after the judgement's warnings.
     let mut late_warnings = Vec::new();
@@ -1020,7 +1020,7 @@ pub(crate) struct Ending<'a> {
     /// The training rows' lines in the log.
     pub(crate) lines: &'a [u64],
     /// And their ids.
-    pub(crate) ids: Option<&'a [String]>,
+    pub(crate) ids: Option<&'a crate::io::TextColumn>,
 }
 
 /// Judge a fit, the same for every measurement kind: the warning of a fit that did not

@@ -396,7 +396,7 @@ pub fn identify_planes(
         joints: &joints,
         outliers: &outlier_list,
         lines: &train.meta.lines,
-        ids: train.meta.ids.as_deref(),
+        ids: train.meta.ids.as_ref(),
     };
     let (cond, observability) = pipeline::diagnostics(&normal, m);
     // Held-out touches.

@@ -2,7 +2,7 @@
 
 use crate::error::{Error, Location, Result};
 use crate::io::logformat::{detect_delimiter, Expr, LogFormat, NumberReader, Orientation};
-use crate::io::Input;
+use crate::io::{Input, TextColumn};
 use crate::units::{Quantity, Units};
 use std::collections::HashMap;
 use std::io::Read;
@@ -85,7 +85,7 @@ pub struct Table {
     /// Numeric columns that were asked for and present.
     pub numeric: HashMap<String, Vec<f64>>,
     /// Text columns that were asked for and present.
-    pub text: HashMap<String, Vec<String>>,
+    pub text: HashMap<String, TextColumn>,
     /// The 1-based file line of each row.
     pub lines: Vec<u64>,
     /// Every row's fields as written, when asked for.
@@ -115,8 +115,8 @@ impl Table {
         self.numeric.get(name).map(|v| v.as_slice())
     }
     /// A text column if present.
-    pub fn text_col(&self, name: &str) -> Option<&[String]> {
-        self.text.get(name).map(|v| v.as_slice())
+    pub fn text_col(&self, name: &str) -> Option<&TextColumn> {
+        self.text.get(name)
     }
     /// Whether a column is in the header or defined by the log format's column map.
     pub fn has(&self, name: &str) -> bool {
@@ -889,7 +889,7 @@ impl RowContext<'_> {
 /// The rows of a log (or of a piece of it), column by column.
 struct Rows {
     numeric: Vec<Vec<f64>>,
-    texts: Vec<Vec<String>>,
+    texts: Vec<TextColumn>,
     lines: Vec<u64>,
     raw: Vec<csv::StringRecord>,
 }
@@ -898,17 +898,19 @@ impl Rows {
     fn new(ctx: &RowContext) -> Rows {
         Rows {
             numeric: vec![Vec::new(); ctx.numeric.len()],
-            texts: vec![Vec::new(); ctx.text.len()],
+            texts: vec![TextColumn::new(); ctx.text.len()],
             lines: Vec::new(),
             raw: Vec::new(),
         }
     }
+    /// Room for `n` more rows, each text column's bytes estimated from its rows so far.
     fn reserve(&mut self, n: usize) {
         for a in &mut self.numeric {
             a.reserve(n);
         }
         for a in &mut self.texts {
-            a.reserve(n);
+            let per_row = a.text_len().div_ceil(a.len().max(1));
+            a.reserve(n, per_row.saturating_mul(n));
         }
         self.lines.reserve(n);
     }
@@ -1061,7 +1063,7 @@ fn read_rows(
             if f.contains(NOT_UTF8) {
                 return Err(not_utf8(*i));
             }
-            out.texts[k].push(f.to_string());
+            out.texts[k].push(f);
         }
         out.lines.push(line);
         if ctx.keep_raw {

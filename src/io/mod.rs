@@ -5,10 +5,12 @@ pub mod csvlog;
 pub mod diag;
 pub mod logformat;
 pub mod output;
+pub mod textcolumn;
 
 pub use csvlog::{read_table, Table, TableSpec};
 pub use logformat::{ColumnMap, Decimal, Expr, LogFormat};
 pub use output::{eprint, Output, OutputTarget};
+pub use textcolumn::TextColumn;
 
 use std::path::PathBuf;
 

@@ -3,7 +3,7 @@
 
 use super::{MeasureKind, Points, Poses};
 use crate::error::{Error, Location, Result};
-use crate::io::{csvlog::joint_names, read_table, Input, LogFormat, Table, TableSpec};
+use crate::io::{csvlog::joint_names, read_table, Input, LogFormat, Table, TableSpec, TextColumn};
 use crate::kinematics::rpy_matrix;
 use crate::robot::Robot;
 use nalgebra::Vector3;
@@ -25,8 +25,9 @@ pub struct LogMeta {
     pub source: String,
     /// File line of each row.
     pub lines: Vec<u64>,
-    /// The `id` column, if present.
-    pub ids: Option<Vec<String>>,
+    /// The `id` column, if present (one buffer for all rows: a million ids are read on the
+    /// identify and evaluate paths).
+    pub ids: Option<TextColumn>,
     /// The `set` column, if present.
     pub sets: Option<Vec<Split>>,
     /// The `region` column, if present.
@@ -55,7 +56,7 @@ impl LogMeta {
             ids: self
                 .ids
                 .as_ref()
-                .map(|v| idx.iter().map(|&i| v[i].clone()).collect()),
+                .map(|v| idx.iter().map(|&i| &v[i]).collect()),
             sets: self
                 .sets
                 .as_ref()
@@ -113,6 +114,16 @@ impl LogMeta {
                     .collect(),
             )
         });
+        let ids = parts.iter().any(|p| p.ids.is_some()).then(|| {
+            let mut all = TextColumn::new();
+            for p in parts {
+                match &p.ids {
+                    Some(v) => all.extend(v),
+                    None => all.extend(std::iter::repeat("").take(p.lines.len())),
+                }
+            }
+            all
+        });
         Ok(LogMeta {
             source: parts
                 .iter()
@@ -120,7 +131,7 @@ impl LogMeta {
                 .collect::<Vec<_>>()
                 .join(", "),
             lines: parts.iter().flat_map(|p| p.lines.clone()).collect(),
-            ids: text(|p| &p.ids, |_| String::new()),
+            ids,
             sets: (with_sets > 0).then(|| {
                 parts
                     .iter()
@@ -185,7 +196,7 @@ pub fn meta(table: &Table) -> Result<LogMeta> {
     Ok(LogMeta {
         source: table.source.clone(),
         lines: table.lines.clone(),
-        ids: table.text_col("id").map(|v| v.to_vec()),
+        ids: table.text_col("id").cloned(),
         sets,
         regions: table.text_col("region").map(|v| v.to_vec()),
         campaigns: table.text_col("campaign").map(|v| v.to_vec()),
@@ -359,7 +370,7 @@ pub fn poses_taking_text(table: &mut Table, robot: &Robot) -> Result<(Poses, Log
 }
 
 /// The text columns [`meta`] copies as they are (the `set` column is parsed, so it stays).
-fn take_plain_text(table: &mut Table) -> Vec<(String, Vec<String>)> {
+fn take_plain_text(table: &mut Table) -> Vec<(String, TextColumn)> {
     ["id", "region", "campaign"]
         .iter()
         .filter_map(|c| table.text.remove_entry(*c))
@@ -367,12 +378,12 @@ fn take_plain_text(table: &mut Table) -> Vec<(String, Vec<String>)> {
 }
 
 /// Put the columns of [`take_plain_text`] where [`meta`] would have copied them.
-fn give_plain_text(meta: &mut LogMeta, moved: Vec<(String, Vec<String>)>) {
+fn give_plain_text(meta: &mut LogMeta, moved: Vec<(String, TextColumn)>) {
     for (c, v) in moved {
         match c.as_str() {
             "id" => meta.ids = Some(v),
-            "region" => meta.regions = Some(v),
-            _ => meta.campaigns = Some(v),
+            "region" => meta.regions = Some(v.to_vec()),
+            _ => meta.campaigns = Some(v.to_vec()),
         }
     }
 }
@@ -561,7 +572,7 @@ mod consuming {
             assert_eq!(seen, 12, "the check sees every numeric column");
             assert_eq!(got, want);
             assert_eq!(meta, want_meta);
-            assert_eq!(meta.ids.as_ref().unwrap()[1], "b");
+            assert_eq!(&meta.ids.as_ref().unwrap()[1], "b");
             assert!(t.numeric.is_empty() && !t.text.contains_key("id"));
         }
         let bad = LOG.replace("b,test", "b,tset");

@@ -301,7 +301,7 @@ impl OutlierReport {
         fit: Option<RobustFit>,
         found: &[Outlier],
         lines: &[u64],
-        ids: Option<&[String]>,
+        ids: Option<&crate::io::TextColumn>,
         len_out: impl Fn(f64) -> f64,
     ) -> OutlierReport {
         OutlierReport {
@@ -313,7 +313,7 @@ impl OutlierReport {
                 .iter()
                 .map(|o| OutlierRow {
                     line: lines.get(o.block).copied().unwrap_or(o.block as u64 + 1),
-                    id: ids.and_then(|v| v.get(o.block).cloned()),
+                    id: ids.and_then(|v| v.get(o.block)).map(String::from),
                     residual: len_out(o.residual),
                     z: o.z,
                 })

@@ -580,7 +580,7 @@ pub fn write_touch_log(
                 .meta
                 .ids
                 .as_ref()
-                .map_or(format!("t{}", i + 1), |v| v[i].clone()),
+                .map_or(format!("t{}", i + 1), |v| v[i].to_string()),
             planes.planes[touches.plane[i]].label.clone(),
         ];
         row.extend(robot.joints_out(touches.joints(i)).into_iter().map(fmt_num));

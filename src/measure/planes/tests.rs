@@ -160,7 +160,7 @@ fn reads_touch_logs() {
     assert_eq!(t.plane, vec![1, 0]);
     assert!((t.joints(0)[5] - std::f64::consts::FRAC_PI_2).abs() < 1e-15);
     assert!(t.reported.is_none());
-    assert_eq!(t.meta.ids.as_ref().unwrap()[1], "b");
+    assert_eq!(&t.meta.ids.as_ref().unwrap()[1], "b");
     assert_eq!(t.meta.lines, vec![2, 3]);
     assert_eq!(t.on_plane(0), vec![1]);
     let s = t.subset(&[1]);
