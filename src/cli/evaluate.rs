@@ -154,27 +154,56 @@ fn split(
 
 /// The plausibility checks of a point or pose log against the nominal robot
 /// ([`crate::measure::plausibility`]), as identify makes them.
+/// The table's checks run before its numeric columns are converted (and freed), as identify reads
+/// its logs: the range check, and the orientation columns of the rows the unit check samples
+/// (the evenly spaced `sample_blocks(n, SAMPLE_ROWS)`, so the same rows and the same verdict as
+/// a check of every row's columns).
+fn measured_checked(
+    table: &mut crate::io::Table,
+    kind: MeasureKind,
+    nominal: &Robot,
+) -> Result<(Measured, Option<Vec<Vec<f64>>>)> {
+    use crate::measure::plausibility;
+    let reach = nominal.reach();
+    Measured::consuming(table, kind, nominal, |table| {
+        plausibility::check_range(table, nominal, reach)?;
+        let idx = crate::solve::sample_blocks(table.len(), plausibility::SAMPLE_ROWS);
+        Ok(["rx", "ry", "rz"]
+            .iter()
+            .map(|c| table.get(c).map(|v| idx.iter().map(|&i| v[i]).collect()))
+            .collect::<Option<Vec<Vec<f64>>>>())
+    })
+}
+
+/// The checks of [`measured_checked`] that need the measurements: the unit check on the sampled
+/// rows (`rot` their orientation columns) and the spread of every row's nominal tool point.
 fn check_plausible(
-    table: &crate::io::Table,
+    source: &str,
     data: &Measured,
+    rot: Option<&[Vec<f64>]>,
     nominal: &Robot,
     format: &crate::io::LogFormat,
     fixed: bool,
 ) -> Result<()> {
     use crate::measure::plausibility;
-    let reach = nominal.reach();
-    plausibility::check_range(table, nominal, reach)?;
-    let sample = plausibility::sample_of(
-        table,
-        data.rows().collect(),
-        data.p.clone(),
-        data.r.is_some(),
-    );
-    plausibility::check_units(nominal, &sample, format, &table.source, fixed)?;
+    let idx = crate::solve::sample_blocks(data.len(), plausibility::SAMPLE_ROWS);
+    let sample = plausibility::Sample {
+        joints: idx.iter().map(|&i| data.joints(i)).collect(),
+        points: idx.iter().map(|&i| data.p[i]).collect(),
+        rot: match (rot, data.r.is_some()) {
+            (Some(r), true) if r.len() == 3 => Some([&r[0][..], &r[1][..], &r[2][..]]),
+            _ => None,
+        },
+    };
+    plausibility::check_units(nominal, &sample, format, source, fixed)?;
     let chain = nominal.chain();
     // Every row's forward kinematics on all cores, in row order (the same points on any number).
-    let model: Vec<_> = evaluate::in_order(data.len(), |i| chain.fk(data.joints(i)).p);
-    plausibility::check_scale(&model, &data.p, nominal.units, &table.source)
+    let model: Vec<_> = evaluate::in_order_with(
+        data.len(),
+        || crate::kinematics::Compiled::new(&chain, &[]),
+        |c, i| c.fk(data.joints(i)).p,
+    );
+    plausibility::check_scale(&model, &data.p, nominal.units, source)
 }
 
 /// The models a point or pose log is evaluated with, the same for `kincal evaluate` and
@@ -251,11 +280,17 @@ pub fn run(a: EvaluateArgs) -> Result<()> {
                     table.source
                 )));
             }
-            let mut data = Measured::from_table(&mut table, kind, &nominal)?;
-            check_plausible(&table, &data, &nominal, &format, a.keep_base)?;
-            // The numbers are in `data` now: free the table's copy (a million rows of a pose log
-            // are about 100 MB); its source, lines and `cycle` column are still read below.
-            table.numeric = Default::default();
+            // The table's numeric columns are freed as they are converted (a million rows of a
+            // pose log are about 100 MB); its source, lines and `cycle` column are read below.
+            let (mut data, rot) = measured_checked(&mut table, kind, &nominal)?;
+            check_plausible(
+                &table.source,
+                &data,
+                rot.as_deref(),
+                &nominal,
+                &format,
+                a.keep_base,
+            )?;
             split(&a, calibrated.as_ref(), &mut data.meta)?;
             for robot in std::iter::once(&nominal).chain(calibrated.as_ref()) {
                 let kin = crate::model::record::kinematics(robot);

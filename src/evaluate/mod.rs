@@ -19,8 +19,10 @@ pub mod touches;
 use crate::error::{Error, Location, Result};
 use crate::io::{csvlog::joint_names, read_table, Input, LogFormat, Table, TableSpec};
 use crate::kinematics::{register, rotation_vector, Frame};
-use crate::measure::logs::{check_joints, points_taking_text, poses_taking_text, LogMeta, Split};
-use crate::measure::MeasureKind;
+use crate::measure::logs::{check_joints, measurements_consuming, LogMeta, Split};
+#[cfg(doc)]
+use crate::measure::logs::{points_taking_text, poses_taking_text};
+use crate::measure::{MeasureKind, Measurements};
 use crate::robot::Robot;
 use crate::units::Units;
 use nalgebra::{Matrix3, Vector3};
@@ -360,35 +362,47 @@ impl Measured {
     }
     /// The measurements of a table read by [`read_log`] (kind points or poses), converted with the
     /// nominal robot's units. The `id`, `region` and `campaign` columns move into the metadata
-    /// (they are gone from `table`) instead of being copied.
+    /// (they are gone from `table`) instead of being copied, and the numeric columns are freed
+    /// once converted ([`Measured::consuming`]).
     pub fn from_table(table: &mut Table, kind: MeasureKind, robot: &Robot) -> Result<Measured> {
-        match kind {
-            MeasureKind::Points => {
-                let (pts, meta) = points_taking_text(table, robot)?;
-                Ok(Measured {
-                    dof: pts.dof,
-                    q: pts.q,
-                    p: pts.p,
-                    r: None,
-                    payload: pts.payload,
-                    meta,
-                })
-            }
-            MeasureKind::Poses => {
-                let (ps, meta) = poses_taking_text(table, robot)?;
-                Ok(Measured {
-                    dof: ps.dof,
-                    q: ps.q,
-                    p: ps.p,
-                    r: Some(ps.r),
-                    payload: ps.payload,
-                    meta,
-                })
-            }
-            MeasureKind::Planes => Err(Error::Failed(
+        Self::consuming(table, kind, robot, |_| Ok(())).map(|(m, ())| m)
+    }
+    /// [`Measured::from_table`] with a check of the whole table before its numeric columns are
+    /// taken ([`crate::measure::logs::measurements_consuming`]: after the payload and `set`
+    /// columns are read, so the errors come in the order of a conversion followed by the check);
+    /// what the check returns is handed back. The values are those of the copying conversion
+    /// ([`points_taking_text`], [`poses_taking_text`]), bit for bit.
+    pub fn consuming<T>(
+        table: &mut Table,
+        kind: MeasureKind,
+        robot: &Robot,
+        check: impl FnOnce(&Table) -> Result<T>,
+    ) -> Result<(Measured, T)> {
+        if kind == MeasureKind::Planes {
+            return Err(Error::Failed(
                 "internal: a touch log is not a point log".into(),
-            )),
+            ));
         }
+        let (data, meta, checked) = measurements_consuming(table, robot, kind, check)?;
+        let m = match data {
+            Measurements::Points(pts) => Measured {
+                dof: pts.dof,
+                q: pts.q,
+                p: pts.p,
+                r: None,
+                payload: pts.payload,
+                meta,
+            },
+            Measurements::Poses(ps) => Measured {
+                dof: ps.dof,
+                q: ps.q,
+                p: ps.p,
+                r: Some(ps.r),
+                payload: ps.payload,
+                meta,
+            },
+        };
+        Ok((m, checked))
     }
 }
 
@@ -400,13 +414,50 @@ impl Measured {
 /// calibration" of Table 8, done by "minimising the total inaccuracy ... in the least square sense".
 pub fn point_errors(model: &ModelSpec, data: &Measured, fit: &FitRows) -> Result<PointErrors> {
     let kin = crate::model::record::kinematics(model.robot);
-    let frames: Vec<Frame> = in_order(data.len(), |i| {
-        kin.fk_with(data.joints(i), data.payload.get(i).and_then(Option::as_ref))
-    });
+    // A point log needs the tool points alone (a quarter of the frames' memory).
+    match data.r {
+        None => errors_of(model, data, fit, &tool_map(&kin, data, |f| f.p)),
+        Some(_) => errors_of(model, data, fit, &tool_map(&kin, data, |f| f)),
+    }
+}
+
+/// What [`point_errors`] reads of a row's model tool frame: its point, and its rotation where
+/// the value holds one (a pose log's).
+trait Tool: Send + Sync + Clone {
+    fn point(&self) -> Vector3<f64>;
+    fn rotation(&self) -> Matrix3<f64>;
+}
+
+impl Tool for Vector3<f64> {
+    fn point(&self) -> Vector3<f64> {
+        *self
+    }
+    /// Not read: a point log has no measured orientations.
+    fn rotation(&self) -> Matrix3<f64> {
+        Matrix3::identity()
+    }
+}
+
+impl Tool for Frame {
+    fn point(&self) -> Vector3<f64> {
+        self.p
+    }
+    fn rotation(&self) -> Matrix3<f64> {
+        self.r
+    }
+}
+
+/// [`point_errors`] from the model's tool values of every row.
+fn errors_of<T: Tool>(
+    model: &ModelSpec,
+    data: &Measured,
+    fit: &FitRows,
+    frames: &[T],
+) -> Result<PointErrors> {
     let registration = match model.base {
         Placement::AsGiven => None,
         Placement::Register => {
-            let from: Vec<Vector3<f64>> = fit.rows.iter().map(|&i| frames[i].p).collect();
+            let from: Vec<Vector3<f64>> = fit.rows.iter().map(|&i| frames[i].point()).collect();
             let to: Vec<Vector3<f64>> = fit.rows.iter().map(|&i| data.p[i]).collect();
             let frame = register::rigid(&from, &to).ok_or_else(|| {
                 Error::BadData(format!(
@@ -430,11 +481,11 @@ pub fn point_errors(model: &ModelSpec, data: &Measured, fit: &FitRows) -> Result
         .map(|r| r.frame)
         .unwrap_or_else(Frame::identity);
     let dp = in_order(frames.len(), |i| {
-        t.transform_point(&frames[i].p) - data.p[i]
+        t.transform_point(&frames[i].point()) - data.p[i]
     });
     let angle = data.r.as_ref().map(|rs| {
         in_order(frames.len(), |i| {
-            rotation_vector(&(t.r * frames[i].r * rs[i].transpose())).norm()
+            rotation_vector(&(t.r * frames[i].rotation() * rs[i].transpose())).norm()
         })
     });
     Ok(PointErrors {
@@ -446,6 +497,27 @@ pub fn point_errors(model: &ModelSpec, data: &Measured, fit: &FitRows) -> Result
     })
 }
 
+/// `g` of the tool frame of every row of `data` under `kin`, on all cores in row order: a
+/// geometric model through its chain compiled once per thread ([`crate::kinematics::Compiled`],
+/// the numbers of [`crate::kinematics::Chain::fk`]), a model with terms row by row with the row's
+/// payload ([`crate::model::Kinematics::fk_with`]).
+pub fn tool_map<T: Send + Clone>(
+    kin: &crate::model::Kinematics,
+    data: &Measured,
+    g: impl Fn(Frame) -> T + Sync,
+) -> Vec<T> {
+    match &kin.model {
+        None => in_order_with(
+            data.len(),
+            || crate::kinematics::Compiled::new(&kin.chain, &[]),
+            |c, i| g(c.fk(data.joints(i))),
+        ),
+        Some(_) => in_order(data.len(), |i| {
+            g(kin.fk_with(data.joints(i), data.payload.get(i).and_then(Option::as_ref)))
+        }),
+    }
+}
+
 /// Rows below which [`in_order`] stays on one thread.
 const PARALLEL_ROWS: usize = 8192;
 
@@ -453,18 +525,31 @@ const PARALLEL_ROWS: usize = 8192;
 /// written in place in row order: each element is computed exactly as on one thread, so the
 /// result is the same on any number of cores, and no second copy of the rows is held.
 pub(crate) fn in_order<T: Send + Clone>(n: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    in_order_with(n, || (), |_, i| f(i))
+}
+
+/// [`in_order`] where each thread has its own work space, made by `make`: element `i` is
+/// `f(&mut space, i)` (each element must not depend on what the space held before, so that the
+/// result is the same on any number of cores).
+pub(crate) fn in_order_with<S, T: Send + Clone>(
+    n: usize,
+    make: impl Fn() -> S + Sync,
+    f: impl Fn(&mut S, usize) -> T + Sync,
+) -> Vec<T> {
     let threads = crate::solve::threads();
     if threads < 2 || n < PARALLEL_ROWS {
-        return (0..n).map(f).collect();
+        let mut space = make();
+        return (0..n).map(|i| f(&mut space, i)).collect();
     }
-    let mut out = vec![f(0); n];
+    let mut out = vec![f(&mut make(), 0); n];
     let step = n.div_ceil(threads);
-    let f = &f;
+    let (make, f) = (&make, &f);
     std::thread::scope(|s| {
         for (k, piece) in out.chunks_mut(step).enumerate() {
             s.spawn(move || {
+                let mut space = make();
                 for (j, v) in piece.iter_mut().enumerate() {
-                    *v = f(k * step + j);
+                    *v = f(&mut space, k * step + j);
                 }
             });
         }

@@ -251,6 +251,9 @@ fn read_chunk(
     type Piece<'p> = Option<(&'p str, u64, Result<Rows>)>;
     fn read<'p>(piece: &'p [u8], ctx: &RowContext) -> Piece<'p> {
         let text = plain_text(piece)?;
+        if let Some((rows, newlines)) = read_plain(text, 0, ctx) {
+            return Some((text, newlines, Ok(rows)));
+        }
         let newlines = piece.iter().map(|b| (*b == b'\n') as u64).sum();
         let rdr = ctx
             .reader()
@@ -352,14 +355,19 @@ fn cut_after_line(buf: &[u8], more: bool) -> Option<usize> {
 /// whole-text path rewrites CRLF) and no quote (a quoted field may hold a line end). The bytes
 /// are scanned 64 at a time without stopping early, which the compiler vectorises.
 fn plain_text(bytes: &[u8]) -> Option<&str> {
-    let odd = bytes.chunks(64).any(|c| {
-        c.iter()
-            .fold(false, |a, b| a | (*b == b'\r') | (*b == b'"'))
-    });
-    if odd {
+    if !plain_bytes(bytes) {
         return None;
     }
     std::str::from_utf8(bytes).ok()
+}
+
+/// True when `bytes` hold no CR and no quote (see [`plain_text`]), scanned 64 at a time without
+/// stopping early, which the compiler vectorises.
+fn plain_bytes(bytes: &[u8]) -> bool {
+    !bytes.chunks(64).any(|c| {
+        c.iter()
+            .fold(false, |a, b| a | (*b == b'\r') | (*b == b'"'))
+    })
 }
 
 /// Open an input file for reading; a directory is refused (exit status 2) instead of failing
@@ -564,7 +572,18 @@ pub fn parse_table(text: &str, name: &str, spec: &TableSpec) -> Result<Table> {
             let base = text[..start].bytes().filter(|b| *b == b'\n').count() as u64;
             read_pieces(&text[start..], base, parts, &ctx)?
         }
-        None => read_rows(rdr, text.as_bytes(), 0, &ctx)?,
+        None => {
+            let plain = body_start(text.as_bytes(), &rdr)
+                .filter(|_| plain_bytes(text.as_bytes()))
+                .and_then(|start| {
+                    let base = text[..start].bytes().filter(|b| *b == b'\n').count() as u64;
+                    read_plain(&text[start..], base, &ctx)
+                });
+            match plain {
+                Some((rows, _)) => rows,
+                None => read_rows(rdr, text.as_bytes(), 0, &ctx)?,
+            }
+        }
     };
     finish(rows, prep, name, spec)
 }
@@ -760,6 +779,7 @@ fn prepare<'t>(
 /// error in file order is the error a single reader meets first.
 fn read_pieces(body: &str, mut base: u64, parts: usize, ctx: &RowContext) -> Result<Rows> {
     let pieces = split_lines(body, parts);
+    let plain = plain_bytes(body.as_bytes());
     let mut jobs = Vec::with_capacity(pieces.len());
     for piece in &pieces {
         jobs.push((*piece, base));
@@ -770,6 +790,9 @@ fn read_pieces(body: &str, mut base: u64, parts: usize, ctx: &RowContext) -> Res
             .into_iter()
             .map(|(piece, base)| {
                 sc.spawn(move || {
+                    if let Some((rows, _)) = plain.then(|| read_plain(piece, base, ctx)).flatten() {
+                        return Ok(rows);
+                    }
                     let rdr = ctx
                         .reader()
                         .has_headers(false)
@@ -1077,6 +1100,72 @@ fn read_rows(
     Ok(out)
 }
 
+/// The rows of `body` (which starts at a line start after line `line_base` of the log, and has
+/// no quote and no CR: [`plain_bytes`]) and its number of line ends, read without the csv
+/// reader: lines split at LF, fields at the delimiter, a line that is empty or starts with `#`
+/// skipped, each field trimmed of white space, which is what the csv reader (comment `#`, no
+/// quote to honour, [`csv::Trim::All`]) followed by [`read_rows`]'s own trim gives for such text.
+/// Every number goes through the same [`NumberReader`] and sum as in [`read_rows`], so the
+/// values are the same bits. `None` on the first row that is not plainly valid (a field count,
+/// number or text field that [`read_rows`] refuses, a U+FFFD), and when the raw rows are kept:
+/// the caller reads `body` with [`read_rows`] instead, which gives the same rows or the error
+/// with its message.
+fn read_plain(body: &str, line_base: u64, ctx: &RowContext) -> Option<(Rows, u64)> {
+    if ctx.keep_raw || !ctx.delimiter.is_ascii() || matches!(ctx.delimiter, b'\n' | b'#') {
+        return None;
+    }
+    let delimiter = ctx.delimiter as char;
+    // Only a field with a byte beyond ASCII can hold U+FFFD (the lenient decoding's mark).
+    let ascii = body.is_ascii();
+    let width = ctx.headers.len();
+    let mut numbers = NumberReader::new(ctx.decimal, ctx.delimiter);
+    let mut out = Rows::new(ctx);
+    let mut fields: Vec<&str> = Vec::with_capacity(width);
+    let mut newlines = 0u64;
+    for (k, l) in body.split('\n').enumerate() {
+        newlines = k as u64;
+        let line = line_base + 1 + newlines;
+        if l.is_empty() || l.as_bytes()[0] == b'#' {
+            continue;
+        }
+        fields.clear();
+        fields.extend(l.split(delimiter).map(str::trim));
+        if fields.len() != width {
+            return None;
+        }
+        if width == 1 && fields[0].is_empty() {
+            continue; // blank line
+        }
+        if !ascii && fields.iter().any(|f| f.contains(NOT_UTF8)) {
+            return None;
+        }
+        for (k, (_, terms)) in ctx.numeric.iter().enumerate() {
+            let mut v = 0.0;
+            for (coef, idx) in terms {
+                v += match idx {
+                    None => *coef,
+                    Some(i) => {
+                        let col = ctx.headers[*i].as_str();
+                        coef * numbers
+                            .parse(fields[*i], || Location::at(ctx.name, line, col))
+                            .ok()?
+                    }
+                };
+            }
+            v *= ctx.scales[k];
+            if !v.is_finite() {
+                return None;
+            }
+            out.numeric[k].push(v);
+        }
+        for (k, (_, i)) in ctx.text.iter().enumerate() {
+            out.texts[k].push(fields[*i]);
+        }
+        out.lines.push(line);
+    }
+    Some((out, newlines))
+}
+
 /// A `csv` reader error as kincal's: the file and line, a wrong field count with both counts,
 /// text that is not UTF-8, a read failure, or malformed CSV.
 pub(crate) fn csv_error(e: &csv::Error, name: &str) -> Error {
@@ -1313,6 +1402,107 @@ mod tests {
             .unwrap()
             .is_none());
         assert!(chunked(&text[..1000]).unwrap().is_none(), "small");
+    }
+
+    /// The body's rows by [`read_plain`] (`None` when it declines) and by the csv reader
+    /// ([`read_rows`]), with `spec`.
+    fn plain_and_csv(text: &str, spec: &TableSpec) -> (Option<Rows>, Result<Rows>) {
+        let (prep, rdr) = prepare(text, "t.csv", spec).unwrap();
+        let ctx = prep.context("t.csv", spec);
+        let start = body_start(text.as_bytes(), &rdr).expect("a header line end");
+        let base = text[..start].bytes().filter(|b| *b == b'\n').count() as u64;
+        let plain = read_plain(&text[start..], base, &ctx).map(|(rows, newlines)| {
+            assert_eq!(newlines, text[start..].matches('\n').count() as u64);
+            rows
+        });
+        (plain, read_rows(rdr, text.as_bytes(), 0, &ctx))
+    }
+
+    /// Same rows: every number bit for bit, every text field, every line.
+    fn same_rows(a: &Rows, b: &Rows) -> bool {
+        let bits = |r: &Rows| -> Vec<Vec<u64>> {
+            r.numeric
+                .iter()
+                .map(|c| c.iter().map(|v| v.to_bits()).collect())
+                .collect()
+        };
+        bits(a) == bits(b) && a.texts == b.texts && a.lines == b.lines
+    }
+
+    #[test]
+    fn the_plain_reader_reads_what_the_csv_reader_reads() {
+        use crate::io::logformat::Decimal;
+        let spec = TableSpec::required(&["q1", "q2"])
+            .optional(&["x"])
+            .text(&["id"]);
+        let semi = |decimal| LogFormat {
+            delimiter: Some(b';'),
+            decimal,
+            ..Default::default()
+        };
+        let space = LogFormat {
+            delimiter: Some(b' '),
+            ..Default::default()
+        };
+        let sum = LogFormat {
+            columns: crate::io::ColumnMap::parse("q2=a-b,x=c").unwrap(),
+            ..Default::default()
+        };
+        let with = |f: &LogFormat| {
+            let mut s = spec.clone();
+            s.format = f.clone();
+            s
+        };
+        let cases: Vec<(TableSpec, &str)> = vec![
+            // White space of every kind around fields, comments, blank lines, no final LF.
+            (spec.clone(), "# head\nid,q1,q2,x\n a b ,\t1.5 ,\u{b}-2e3\u{c},+4\n\n# c,1\n #x,1,2,3\n\u{e9},1e-300,.5,7"),
+            (spec.clone(), "id,q2,x,q1,extra\nr1,1,2,3,\u{b0}\nr2,-0,0.0,-0.0,\n"),
+            (spec.clone(), "q1,q2\n1,2\n"),
+            (with(&semi(Decimal::Comma)), "id;q1;q2;x\na;1,5;-2,25; 3\nb;4;5;6\n"),
+            (with(&semi(Decimal::Auto)), "id;q1;q2;x\na;1,5;-2,25;3\n"),
+            (with(&space), "id q1 q2 x\na 1.5 2 3\nb 4 5 6\n"),
+            (with(&sum), "id,q1,a,b,c\nr,1,0.1,0.7,3\n"),
+        ];
+        for (s, text) in &cases {
+            let (plain, csv) = plain_and_csv(text, s);
+            let plain = plain.unwrap_or_else(|| panic!("declined {text:?}"));
+            assert!(same_rows(&plain, &csv.unwrap()), "{text:?}");
+        }
+        // A one-column log: a line of white space is a blank line.
+        let one = TableSpec::required(&["q1"]);
+        let (plain, csv) = plain_and_csv("q1\n1\n  \t\n2\n", &one);
+        assert!(same_rows(&plain.unwrap(), &csv.unwrap()));
+        // What the csv reader refuses, the plain reader declines (the caller then reads the body
+        // with the csv reader, for its message); so it does a replaced byte in a field it uses.
+        for text in [
+            "id,q1,q2,x\na,1,2\n",
+            "id,q1,q2,x\na,1,2,3,4\n",
+            "id,q1,q2,x\na,1,abc,3\n",
+            "id,q1,q2,x\na,1,,3\n",
+            "id,q1,q2,x\na,1,inf,3\n",
+            "id,q1,q2,x\na,1,1e999,3\n",
+            "id,q1,q2,x\na,1,2.5.1,3\n",
+            "id,q1,q2,x\na,1,2,3\n   \n",
+            "id,q1,q2,x\n\u{fffd},1,2,3\n",
+        ] {
+            let (plain, csv) = plain_and_csv(text, &spec);
+            assert!(plain.is_none(), "{text:?}");
+            assert!(csv.is_err(), "{text:?}");
+        }
+        let (plain, csv) = plain_and_csv("id;q1;q2;x\na;1,5;2.5;3\n", &with(&semi(Decimal::Auto)));
+        assert!(plain.is_none() && csv.is_err());
+        // The raw rows are the csv reader's to keep.
+        let (plain, _) = plain_and_csv("id,q1,q2,x\na,1,2,3\n", &spec.clone().raw());
+        assert!(plain.is_none());
+        // A large log, as parse_table reads it (in pieces, on all cores), against one csv reader.
+        let text = big_log();
+        let (plain, csv) = plain_and_csv(&text, &spec);
+        let csv = csv.unwrap();
+        assert!(same_rows(&plain.unwrap(), &csv));
+        let t = parse_table(&text, "t.csv", &spec).unwrap();
+        assert_eq!(t.lines, csv.lines);
+        assert_eq!(t.col("q2"), &csv.numeric[1][..]);
+        assert_eq!(t.text_col("id"), Some(&csv.texts[0]));
     }
 
     #[test]
