@@ -417,7 +417,7 @@ impl pipeline::Front for TouchInput<'_> {
             joints: &joints,
             outliers: &outlier_list,
             lines: &train.meta.lines,
-            ids: train.meta.ids.as_deref(),
+            ids: train.meta.ids.as_ref(),
         };
         let (cond, observability) = pipeline::diagnostics(&normal, m);
         // Held-out touches.
