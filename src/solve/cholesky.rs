@@ -58,95 +58,137 @@ pub fn cholesky(mut m: DMatrix<f64>) -> Option<Cholesky<f64, Dyn>> {
 }
 
 /// The updates of the columns `j0..j1` (rows `j` and below) from the columns `0..j0`, in the
-/// order of those columns (column-major `s`, `n x n`).
+/// order of those columns (column-major `s`, `n x n`). With two cores and a large enough update
+/// the rows are split between them: each entry still receives its updates in the order of `k`
+/// from one thread, so the same bytes on one core or two.
 fn update_panel(s: &mut [f64], n: usize, j0: usize, j1: usize) {
     if j0 == 0 {
         return;
     }
+    let (done, rest) = s.split_at_mut(j0 * n);
+    let cols = &mut rest[..(j1 - j0) * n];
+    let mid = j0 + (n - j0) / 2;
+    if crate::parallel::threads() >= 2 && j0 >= SPLIT && n - mid >= SPLIT {
+        let (mut top, mut bottom): (Vec<&mut [f64]>, Vec<&mut [f64]>) = cols
+            .chunks_mut(n)
+            .map(|c| {
+                let (t, b) = c.split_at_mut(mid);
+                (&mut t[j0..], b)
+            })
+            .unzip();
+        let done = &*done;
+        std::thread::scope(|sc| {
+            sc.spawn(|| update_rows(done, n, j0, j1, &mut bottom, mid));
+            update_rows(done, n, j0, j1, &mut top, j0);
+        });
+    } else {
+        let mut all: Vec<&mut [f64]> = cols.chunks_mut(n).map(|c| &mut c[j0..]).collect();
+        update_rows(done, n, j0, j1, &mut all, j0);
+    }
+}
+
+/// Columns done and rows below the middle from which [`update_panel`] uses a second thread.
+const SPLIT: usize = 64;
+
+/// [`update_panel`] on the rows `r0..` held by `cols` (`cols[c]` the rows `r0..r0 + len` of
+/// column `j0 + c`), compiled for AVX2 where the processor has it (separate multiplies and adds,
+/// so the same bytes as without it).
+fn update_rows(done: &[f64], n: usize, j0: usize, j1: usize, cols: &mut [&mut [f64]], r0: usize) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the processor supports AVX2, checked just above.
-        unsafe { update_panel_avx2(s, n, j0, j1) };
+        unsafe { update_rows_avx2(done, n, j0, j1, cols, r0) };
         return;
     }
-    update_panel_loops(s, n, j0, j1);
+    update_rows_loops(done, n, j0, j1, cols, r0);
 }
 
-/// [`update_panel`] compiled for AVX2 (the caller checks the processor has it): separate
-/// multiplies and adds, so the same bytes as without it.
+/// [`update_rows`] compiled for AVX2 (the caller checks the processor has it).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn update_panel_avx2(s: &mut [f64], n: usize, j0: usize, j1: usize) {
-    update_panel_loops(s, n, j0, j1);
+unsafe fn update_rows_avx2(
+    done: &[f64],
+    n: usize,
+    j0: usize,
+    j1: usize,
+    cols: &mut [&mut [f64]],
+    r0: usize,
+) {
+    update_rows_loops(done, n, j0, j1, cols, r0);
 }
 
-/// The loops of [`update_panel`]: four columns and four rows at a time below the panel's
-/// diagonal block, entry by entry inside it (only rows `i >= j` of column `j` are updated).
+/// The loops of [`update_rows`]: four columns and four rows at a time below each group's
+/// diagonal block, entry by entry inside it and in the rows left over (only rows `i >= j` of
+/// column `j` are updated). Entry `(i, j)` receives `+ (-l_jk) l_ik` for `k = 0, 1, ..., j0 - 1`.
 #[inline(always)]
-fn update_panel_loops(s: &mut [f64], n: usize, j0: usize, j1: usize) {
-    let (done, rest) = s.split_at_mut(j0 * n);
+fn update_rows_loops(
+    done: &[f64],
+    n: usize,
+    j0: usize,
+    j1: usize,
+    cols: &mut [&mut [f64]],
+    r0: usize,
+) {
+    let r1 = r0 + cols.first().map_or(0, |c| c.len());
+    let entry = |col: &mut [f64], j: usize, i: usize| {
+        let mut v = col[i - r0];
+        for k in 0..j0 {
+            v += -done[k * n + j] * done[k * n + i];
+        }
+        col[i - r0] = v;
+    };
     let mut j = j0;
     while j < j1 {
         let w = (j1 - j).min(4);
-        if w == 4 {
-            // Rows of the diagonal block of these four columns, entry by entry.
-            for jj in 0..4 {
-                let col = (j + jj - j0) * n;
-                for i in j + jj..(j + 4).min(n) {
-                    let mut v = rest[col + i];
-                    for k in 0..j0 {
-                        v += -done[k * n + j + jj] * done[k * n + i];
-                    }
-                    rest[col + i] = v;
-                }
-            }
-            let mut i = j + 4;
-            while i + 4 <= n {
-                let mut acc = [[0.0f64; 4]; 4];
-                for (jj, a) in acc.iter_mut().enumerate() {
-                    let col = (j + jj - j0) * n;
-                    a.copy_from_slice(&rest[col + i..col + i + 4]);
-                }
-                for k in 0..j0 {
-                    let ck = &done[k * n..(k + 1) * n];
-                    let x: [f64; 4] = ck[i..i + 4].try_into().expect("four rows");
-                    let f: [f64; 4] = ck[j..j + 4].try_into().expect("four columns");
-                    for jj in 0..4 {
-                        let fj = -f[jj];
-                        for ii in 0..4 {
-                            acc[jj][ii] += fj * x[ii];
-                        }
-                    }
-                }
-                for (jj, a) in acc.iter().enumerate() {
-                    let col = (j + jj - j0) * n;
-                    rest[col + i..col + i + 4].copy_from_slice(a);
-                }
-                i += 4;
-            }
-            for jj in 0..4 {
-                let col = (j + jj - j0) * n;
-                for i in i..n {
-                    let mut v = rest[col + i];
-                    for k in 0..j0 {
-                        v += -done[k * n + j + jj] * done[k * n + i];
-                    }
-                    rest[col + i] = v;
-                }
-            }
-        } else {
+        if w < 4 {
             for jj in 0..w {
-                let col = (j + jj - j0) * n;
-                for i in j + jj..n {
-                    let mut v = rest[col + i];
-                    for k in 0..j0 {
-                        v += -done[k * n + j + jj] * done[k * n + i];
-                    }
-                    rest[col + i] = v;
+                for i in r0.max(j + jj)..r1 {
+                    entry(&mut *cols[j + jj - j0], j + jj, i);
                 }
             }
+            j += w;
+            continue;
         }
-        j += w;
+        // The diagonal block of these four columns, entry by entry.
+        let mut i = r0.max(j);
+        while i < r1 && i < j + 4 {
+            for jj in 0..4 {
+                if i >= j + jj {
+                    entry(&mut *cols[j + jj - j0], j + jj, i);
+                }
+            }
+            i += 1;
+        }
+        // Four rows at a time.
+        while i + 4 <= r1 {
+            let mut acc = [[0.0f64; 4]; 4];
+            for (jj, a) in acc.iter_mut().enumerate() {
+                a.copy_from_slice(&cols[j + jj - j0][i - r0..i - r0 + 4]);
+            }
+            for k in 0..j0 {
+                let ck = &done[k * n..(k + 1) * n];
+                let x: [f64; 4] = ck[i..i + 4].try_into().expect("four rows");
+                let f: [f64; 4] = ck[j..j + 4].try_into().expect("four columns");
+                for jj in 0..4 {
+                    let fj = -f[jj];
+                    for ii in 0..4 {
+                        acc[jj][ii] += fj * x[ii];
+                    }
+                }
+            }
+            for (jj, a) in acc.iter().enumerate() {
+                cols[j + jj - j0][i - r0..i - r0 + 4].copy_from_slice(a);
+            }
+            i += 4;
+        }
+        // The rows left over.
+        while i < r1 {
+            for jj in 0..4 {
+                entry(&mut *cols[j + jj - j0], j + jj, i);
+            }
+            i += 1;
+        }
+        j += 4;
     }
 }
 
@@ -228,7 +270,9 @@ mod tests {
 
     #[test]
     fn the_same_factor_as_nalgebra_to_the_bit() {
-        for n in [0, 1, 2, 3, 4, 5, 7, 8, 31, 32, 33, 36, 37, 64, 67, 100, 131] {
+        for n in [
+            0, 1, 2, 3, 4, 5, 7, 8, 31, 32, 33, 36, 37, 64, 67, 100, 131, 203, 300,
+        ] {
             for seed in 0..3 {
                 let a = spd(n, seed * 1000 + n as u64, 1e-3);
                 let ours = cholesky(a.clone()).expect("positive definite");

@@ -114,7 +114,7 @@ pub struct Rank {
 /// triangular solve per dependent column instead of a factorisation of the kept columns each time.
 ///
 /// Above [`WIDE`] columns (models with map terms) the same decisions are taken from the Gram
-/// matrix in double-double arithmetic ([`super::gram_rank`]), which exploits the sparse map
+/// matrix in double-double arithmetic (`solve/gram_rank.rs`), which exploits the sparse map
 /// columns and costs a small part of the Gram-Schmidt's two passes per column.
 pub fn rank(jac: &DMatrix<f64>, names: &[String], priority: &[usize], tolerance: f64) -> Rank {
     let norms = column_norms(jac);

@@ -311,11 +311,15 @@ fn accumulate_loops(
         }
     }
     for part in parts {
-        if w == 0 && p > 0 {
-            for (row, &rk) in part.d.chunks_exact(p).zip(&part.r) {
-                for (g, &v) in sums.rd.iter_mut().zip(row) {
-                    *g += v * rk;
+        if w == 0 {
+            if p > 0 {
+                for (row, &rk) in part.d.chunks_exact(p).zip(&part.r) {
+                    for (g, &v) in sums.rd.iter_mut().zip(row) {
+                        *g += v * rk;
+                    }
                 }
+            }
+            for &rk in &part.r {
                 sums.ssr += rk * rk;
             }
             sums.rows += part.r.len();
@@ -624,6 +628,23 @@ mod tests {
             assert_eq!(bits(&ne), reference, "{workers} workers");
         }
         assert!(reference.0.iter().filter(|&&v| v != 0).count() > 5000);
+    }
+
+    #[test]
+    fn a_problem_without_dense_columns_keeps_its_residuals() {
+        // Prior rows only: every column sparse, so no dense pass, and still the sum of squares.
+        let p = Sparse {
+            n: 80,
+            blocks: 0,
+            priors: 500,
+        };
+        let x = vec![0.25; p.n];
+        let reference = bits(&normal_equations_by_blocks(&p, &x));
+        for workers in [1, 2] {
+            let ne = normal_equations(&p, &x, workers).expect("finite");
+            assert_eq!(bits(&ne), reference, "{workers} workers");
+        }
+        assert!(normal_equations_by_blocks(&p, &x).ssr > 0.0);
     }
 
     /// [`Sparse`] with one value that is not finite.
