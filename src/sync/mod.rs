@@ -1058,8 +1058,8 @@ pub fn estimate_offset_by_motion(
 fn speed_pairs(joints: &JointStream, tt: &[f64], ts: &[(usize, f64)], o: f64) -> Vec<(f64, f64)> {
     let jt = &joints.t;
     let (lo, hi) = (jt[0], jt[jt.len() - 1]);
-    // The joints at every tracker time inside the joint stream, interpolated once (as in
-    // `match_cost`).
+    // The joints at every tracker time inside the joint stream, interpolated once (a sample's
+    // neighbours are also its neighbours' neighbours).
     let dof = joints.dof;
     let mut seg = 0usize;
     let mut q = vec![0.0; tt.len() * dof];
