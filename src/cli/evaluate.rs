@@ -189,8 +189,8 @@ fn check_plausible(
     let idx = crate::solve::sample_blocks(data.len(), plausibility::SAMPLE_ROWS);
     let sample = plausibility::Sample {
         joints: idx.iter().map(|&i| data.joints(i)).collect(),
-        points: idx.iter().map(|&i| data.p[i]).collect(),
-        rot: match (rot, data.r.is_some()) {
+        points: idx.iter().map(|&i| data.positions()[i]).collect(),
+        rot: match (rot, data.orientations().is_some()) {
             (Some(r), true) if r.len() == 3 => Some([&r[0][..], &r[1][..], &r[2][..]]),
             _ => None,
         },
@@ -203,7 +203,7 @@ fn check_plausible(
         || crate::kinematics::Compiled::new(&chain, &[]),
         |c, i| c.fk(data.joints(i)).p,
     );
-    plausibility::check_scale(&model, &data.p, nominal.units, source)
+    plausibility::check_scale(&model, data.positions(), nominal.units, source)
 }
 
 /// The models a point or pose log is evaluated with, the same for `kincal evaluate` and
@@ -303,7 +303,7 @@ pub fn run(a: EvaluateArgs) -> Result<()> {
             let last = calibrated.as_ref().unwrap_or(&nominal);
             let kin = crate::model::record::kinematics(last);
             if let Some(w) = crate::model::compliance::unused_warning(
-                !data.payload.is_empty(),
+                data.measurements.has_payload(),
                 kin.model.as_ref(),
                 &table.source,
             ) {

@@ -326,19 +326,11 @@ impl PointErrors {
     }
 }
 
-/// Measured data of a point or pose log, internal units.
+/// A point or pose log to evaluate: its measurements (internal units) and its rows.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Measured {
-    /// Joints per row.
-    pub dof: usize,
-    /// Joints, `dof` per row, row after row (one allocation for every row).
-    pub q: Vec<f64>,
-    /// Measured positions.
-    pub p: Vec<Vector3<f64>>,
-    /// Measured orientations (pose logs).
-    pub r: Option<Vec<Matrix3<f64>>>,
-    /// Each row's payload (the log's `payload` columns; empty without them).
-    pub payload: Vec<Option<crate::model::compliance::Payload>>,
+    /// The measurements.
+    pub measurements: Measurements,
     /// Row metadata.
     pub meta: LogMeta,
 }
@@ -346,19 +338,27 @@ pub struct Measured {
 impl Measured {
     /// Number of rows.
     pub fn len(&self) -> usize {
-        self.p.len()
+        self.measurements.len()
     }
     /// True when there are no rows.
     pub fn is_empty(&self) -> bool {
-        self.p.is_empty()
+        self.measurements.is_empty()
     }
     /// The joints of row `i`.
     pub fn joints(&self, i: usize) -> &[f64] {
-        &self.q[i * self.dof..(i + 1) * self.dof]
+        self.measurements.joints(i)
     }
     /// The joints of every row, in row order.
-    pub fn rows(&self) -> std::slice::ChunksExact<'_, f64> {
-        self.q.chunks_exact(self.dof.max(1))
+    pub fn rows(&self) -> impl Iterator<Item = &[f64]> + '_ {
+        (0..self.len()).map(|i| self.joints(i))
+    }
+    /// The measured positions (mm).
+    pub fn positions(&self) -> &[Vector3<f64>] {
+        self.measurements.positions()
+    }
+    /// The measured orientations (pose logs).
+    pub fn orientations(&self) -> Option<&[Matrix3<f64>]> {
+        self.measurements.orientations()
     }
     /// The measurements of a table read by [`read_log`] (kind points or poses), converted with the
     /// nominal robot's units. The `id`, `region` and `campaign` columns move into the metadata
@@ -368,10 +368,10 @@ impl Measured {
         Self::consuming(table, kind, robot, |_| Ok(())).map(|(m, ())| m)
     }
     /// [`Measured::from_table`] with a check of the whole table before its numeric columns are
-    /// taken ([`crate::measure::logs::measurements_consuming`]: after the payload and `set`
-    /// columns are read, so the errors come in the order of a conversion followed by the check);
-    /// what the check returns is handed back. The values are those of the copying conversion
-    /// ([`points_taking_text`], [`poses_taking_text`]), bit for bit.
+    /// taken ([`measurements_consuming`]: after the payload and `set` columns are read, so the
+    /// errors come in the order of a conversion followed by the check); what the check returns
+    /// is handed back. The values are those of the copying conversion ([`points_taking_text`],
+    /// [`poses_taking_text`]), bit for bit.
     pub fn consuming<T>(
         table: &mut Table,
         kind: MeasureKind,
@@ -383,26 +383,8 @@ impl Measured {
                 "internal: a touch log is not a point log".into(),
             ));
         }
-        let (data, meta, checked) = measurements_consuming(table, robot, kind, check)?;
-        let m = match data {
-            Measurements::Points(pts) => Measured {
-                dof: pts.dof,
-                q: pts.q,
-                p: pts.p,
-                r: None,
-                payload: pts.payload,
-                meta,
-            },
-            Measurements::Poses(ps) => Measured {
-                dof: ps.dof,
-                q: ps.q,
-                p: ps.p,
-                r: Some(ps.r),
-                payload: ps.payload,
-                meta,
-            },
-        };
-        Ok((m, checked))
+        let (measurements, meta, checked) = measurements_consuming(table, robot, kind, check)?;
+        Ok((Measured { measurements, meta }, checked))
     }
 }
 
@@ -415,7 +397,7 @@ impl Measured {
 pub fn point_errors(model: &ModelSpec, data: &Measured, fit: &FitRows) -> Result<PointErrors> {
     let kin = crate::model::record::kinematics(model.robot);
     // A point log needs the tool points alone (a quarter of the frames' memory).
-    match data.r {
+    match data.orientations() {
         None => errors_of(model, data, fit, &tool_map(&kin, data, |f| f.p)),
         Some(_) => errors_of(model, data, fit, &tool_map(&kin, data, |f| f)),
     }
@@ -458,7 +440,7 @@ fn errors_of<T: Tool>(
         Placement::AsGiven => None,
         Placement::Register => {
             let from: Vec<Vector3<f64>> = fit.rows.iter().map(|&i| frames[i].point()).collect();
-            let to: Vec<Vector3<f64>> = fit.rows.iter().map(|&i| data.p[i]).collect();
+            let to: Vec<Vector3<f64>> = fit.rows.iter().map(|&i| data.positions()[i]).collect();
             let frame = register::rigid(&from, &to).ok_or_else(|| {
                 Error::BadData(format!(
                     "{}: cannot register the {} model's base on {}: least-squares registration \
@@ -481,9 +463,9 @@ fn errors_of<T: Tool>(
         .map(|r| r.frame)
         .unwrap_or_else(Frame::identity);
     let dp = in_order(frames.len(), |i| {
-        t.transform_point(&frames[i].point()) - data.p[i]
+        t.transform_point(&frames[i].point()) - data.positions()[i]
     });
-    let angle = data.r.as_ref().map(|rs| {
+    let angle = data.orientations().map(|rs| {
         in_order(frames.len(), |i| {
             rotation_vector(&(t.r * frames[i].rotation() * rs[i].transpose())).norm()
         })
@@ -513,7 +495,7 @@ pub fn tool_map<T: Send + Clone>(
             |c, i| g(c.fk(data.joints(i))),
         ),
         Some(_) => in_order(data.len(), |i| {
-            g(kin.fk_with(data.joints(i), data.payload.get(i).and_then(Option::as_ref)))
+            g(kin.fk_with(data.joints(i), data.measurements.payload(i)))
         }),
     }
 }
@@ -593,7 +575,7 @@ pub fn evaluate_points(
     Ok(PointReport {
         robot: nominal.name.clone(),
         log: log.to_string(),
-        kind: if data.r.is_some() {
+        kind: if data.orientations().is_some() {
             MeasureKind::Poses
         } else {
             MeasureKind::Points
@@ -713,11 +695,13 @@ mod tests {
             .collect();
         let r = qs.iter().map(|q| world.r * chain.fk(q).r).collect();
         let data = Measured {
-            dof: 2,
-            q: qs.concat(),
-            p,
-            r: Some(r),
-            payload: Vec::new(),
+            measurements: Measurements::Poses(crate::measure::Poses {
+                dof: 2,
+                q: qs.concat(),
+                p,
+                r,
+                payload: Vec::new(),
+            }),
             meta: meta(6, None, None),
         };
         let fit = FitRows::of(&data.meta);
@@ -746,11 +730,12 @@ mod tests {
         assert!((raw.angle.unwrap()[0] - expect).abs() < 1e-12);
         // Collinear data cannot be registered.
         let line = Measured {
-            dof: 2,
-            q: vec![0.0; 6],
-            p: vec![Vector3::zeros(); 3],
-            r: None,
-            payload: Vec::new(),
+            measurements: Measurements::Points(crate::measure::Points {
+                dof: 2,
+                q: vec![0.0; 6],
+                p: vec![Vector3::zeros(); 3],
+                payload: Vec::new(),
+            }),
             meta: meta(3, None, None),
         };
         let err = point_errors(&reg, &line, &FitRows::of(&line.meta)).unwrap_err();
