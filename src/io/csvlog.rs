@@ -1114,7 +1114,7 @@ fn read_plain(body: &str, line_base: u64, ctx: &RowContext) -> Option<(Rows, u64
     if ctx.keep_raw || !ctx.delimiter.is_ascii() || matches!(ctx.delimiter, b'\n' | b'#') {
         return None;
     }
-    let delimiter = ctx.delimiter as char;
+    let delimiter = ctx.delimiter;
     // Only a field with a byte beyond ASCII can hold U+FFFD (the lenient decoding's mark).
     let ascii = body.is_ascii();
     let width = ctx.headers.len();
@@ -1128,8 +1128,17 @@ fn read_plain(body: &str, line_base: u64, ctx: &RowContext) -> Option<(Rows, u64
         if l.is_empty() || l.as_bytes()[0] == b'#' {
             continue;
         }
+        // The fields: one byte loop over the line (a search per field costs more on fields
+        // of a dozen bytes); each cut is at an ASCII byte, so at a character boundary.
         fields.clear();
-        fields.extend(l.split(delimiter).map(str::trim));
+        let mut from = 0;
+        for (j, &c) in l.as_bytes().iter().enumerate() {
+            if c == delimiter {
+                fields.push(l[from..j].trim());
+                from = j + 1;
+            }
+        }
+        fields.push(l[from..].trim());
         if fields.len() != width {
             return None;
         }
