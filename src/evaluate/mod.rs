@@ -368,10 +368,10 @@ impl Measured {
         Self::consuming(table, kind, robot, |_| Ok(())).map(|(m, ())| m)
     }
     /// [`Measured::from_table`] with a check of the whole table before its numeric columns are
-    /// taken ([`crate::measure::logs::measurements_consuming`]: after the payload and `set`
-    /// columns are read, so the errors come in the order of a conversion followed by the check);
-    /// what the check returns is handed back. The values are those of the copying conversion
-    /// ([`points_taking_text`], [`poses_taking_text`]), bit for bit.
+    /// taken ([`measurements_consuming`]: after the payload and `set` columns are read, so the
+    /// errors come in the order of a conversion followed by the check); what the check returns
+    /// is handed back. The values are those of the copying conversion ([`points_taking_text`],
+    /// [`poses_taking_text`]), bit for bit.
     pub fn consuming<T>(
         table: &mut Table,
         kind: MeasureKind,
@@ -383,14 +383,8 @@ impl Measured {
                 "internal: a touch log is not a point log".into(),
             ));
         }
-        let (data, meta, checked) = measurements_consuming(table, robot, kind, check)?;
-        Ok((
-            Measured {
-                measurements: data,
-                meta,
-            },
-            checked,
-        ))
+        let (measurements, meta, checked) = measurements_consuming(table, robot, kind, check)?;
+        Ok((Measured { measurements, meta }, checked))
     }
 }
 
