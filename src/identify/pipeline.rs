@@ -586,7 +586,7 @@ impl Input<'_> {
 
 /// Identify `robot`'s parameters `params` from any measurements: the one entry of `kincal
 /// identify`. A log with several campaigns first has each campaign's measurement frame fitted
-/// ([`super::campaigns::identify`]); every kind then runs the one [`flow`].
+/// ([`super::campaigns::identify`]); every kind then runs the one `flow`.
 pub fn run(robot: &Robot, params: &ParamSet, input: Input, cfg: &Config) -> Result<Identified> {
     match input {
         Input::Log { data, meta } => super::campaigns::identify(robot, params, data, meta, cfg),
@@ -599,7 +599,7 @@ pub fn run(robot: &Robot, params: &ParamSet, input: Input, cfg: &Config) -> Resu
     }
 }
 
-/// Identify `robot`'s parameters `params` from `data` (rows described by `meta`): the [`flow`]
+/// Identify `robot`'s parameters `params` from `data` (rows described by `meta`): the `flow`
 /// of a point or pose log.
 pub fn identify(
     robot: &Robot,
@@ -1067,7 +1067,7 @@ impl Front for LogInput<'_> {
             joints: &joints,
             outliers: &renumbered,
             lines: &outlier_meta.lines,
-            ids: outlier_meta.ids.as_deref(),
+            ids: outlier_meta.ids.as_ref(),
         };
         // Pushed after the judgement's warnings.
         let mut late_warnings = Vec::new();
@@ -1216,7 +1216,7 @@ pub(crate) struct Ending<'a> {
     /// The training rows' lines in the log.
     pub(crate) lines: &'a [u64],
     /// And their ids.
-    pub(crate) ids: Option<&'a [String]>,
+    pub(crate) ids: Option<&'a crate::io::TextColumn>,
 }
 
 /// Judge a fit, the same for every measurement kind: the warning of a fit that did not

@@ -128,7 +128,7 @@ fn rms(d: &[f64]) -> f64 {
     (d.iter().map(|v| v * v).sum::<f64>() / d.len().max(1) as f64).sqrt()
 }
 
-/// Identify `robot`'s parameters `params` from probe touches on `planes`: the [`pipeline::flow`]
+/// Identify `robot`'s parameters `params` from probe touches on `planes`: the `pipeline::flow`
 /// of a touch log.
 pub fn identify_planes(
     robot: &Robot,
@@ -417,7 +417,7 @@ impl pipeline::Front for TouchInput<'_> {
             joints: &joints,
             outliers: &outlier_list,
             lines: &train.meta.lines,
-            ids: train.meta.ids.as_deref(),
+            ids: train.meta.ids.as_ref(),
         };
         let (cond, observability) = pipeline::diagnostics(&normal, m);
         // Held-out touches.
