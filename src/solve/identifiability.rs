@@ -113,7 +113,7 @@ pub struct Rank {
 /// `d` its projections, so its least-squares combination of the kept columns is `R^-1 d`: one
 /// triangular solve per dependent column instead of a factorisation of the kept columns each time.
 ///
-/// Above [`WIDE`] columns (models with map terms) the same decisions are taken from the Gram
+/// Above 100 columns (models with map terms) the same decisions are taken from the Gram
 /// matrix in double-double arithmetic (`solve/gram_rank.rs`), which exploits the sparse map
 /// columns and costs a small part of the Gram-Schmidt's two passes per column.
 pub fn rank(jac: &DMatrix<f64>, names: &[String], priority: &[usize], tolerance: f64) -> Rank {
