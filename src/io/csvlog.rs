@@ -1032,6 +1032,12 @@ fn read_rows(
                 .position(|b| *b == b'\n')
                 .map_or(body.len() - start, |n| n + 1);
         }
+        // A comment on the last line without a line end comes back from the csv reader as a
+        // one-field record (BurntSushi/rust-csv#363): nothing of the row is left once the
+        // comment lines are skipped, so it is a comment, as it is on any other line.
+        if start >= body.len() {
+            break;
+        }
         line_at += body[counted_to..start]
             .iter()
             .filter(|b| **b == b'\n')
@@ -1467,6 +1473,9 @@ mod tests {
             (spec.clone(), "# head\nid,q1,q2,x\n a b ,\t1.5 ,\u{b}-2e3\u{c},+4\n\n# c,1\n #x,1,2,3\n\u{e9},1e-300,.5,7"),
             (spec.clone(), "id,q2,x,q1,extra\nr1,1,2,3,\u{b0}\nr2,-0,0.0,-0.0,\n"),
             (spec.clone(), "q1,q2\n1,2\n"),
+            // A comment on the last line without a line end (with fields or without).
+            (spec.clone(), "id,q1,q2,x\na,1,2,3\n#end"),
+            (spec.clone(), "id,q1,q2,x\na,1,2,3\n\n# a,b,c,d"),
             (with(&semi(Decimal::Comma)), "id;q1;q2;x\na;1,5;-2,25; 3\nb;4;5;6\n"),
             (with(&semi(Decimal::Auto)), "id;q1;q2;x\na;1,5;-2,25;3\n"),
             (with(&space), "id q1 q2 x\na 1.5 2 3\nb 4 5 6\n"),
