@@ -58,16 +58,7 @@ pub fn read_log(input: &Input, robot: &Robot, format: &LogFormat) -> Result<(Tab
                 ));
             }
         }
-        match ["rx", "ry", "rz"].iter().filter(|c| table.has(c)).count() {
-            0 => MeasureKind::Points,
-            3 => MeasureKind::Poses,
-            _ => {
-                return Err(Error::input(
-                    header,
-                    "a pose log needs all of rx, ry, rz; the header has only some of them",
-                ))
-            }
-        }
+        crate::measure::logs::log_kind(&table)?
     };
     if table.is_empty() {
         return Err(Error::input(
@@ -575,11 +566,7 @@ pub fn evaluate_points(
     Ok(PointReport {
         robot: nominal.name.clone(),
         log: log.to_string(),
-        kind: if data.orientations().is_some() {
-            MeasureKind::Poses
-        } else {
-            MeasureKind::Points
-        },
+        kind: data.measurements.kind(),
         units: nominal.units,
         meta: data.meta.clone(),
         groups: groups(&data.meta),

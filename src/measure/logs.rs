@@ -232,20 +232,7 @@ pub fn read_log_table_with(
         e => e,
     })?;
     check_joints(&table, robot)?;
-    let has_rot = ["rx", "ry", "rz"]
-        .iter()
-        .filter(|c| table.get(c).is_some())
-        .count();
-    let kind = match has_rot {
-        0 => MeasureKind::Points,
-        3 => MeasureKind::Poses,
-        _ => {
-            return Err(Error::input(
-                Location::line(&table.source, 1),
-                "a pose log needs all of rx, ry, rz; the header has only some of them",
-            ))
-        }
-    };
+    let kind = log_kind(&table)?;
     if table.is_empty() {
         return Err(Error::input(
             Location::file(&table.source),
@@ -253,6 +240,21 @@ pub fn read_log_table_with(
         ));
     }
     Ok((table, kind))
+}
+
+/// Which kind of tool-frame log a table with the columns x, y, z is: a pose log when it has the
+/// orientation columns of [`MeasureKind::Poses`] as well, else a point log (the one rule of
+/// [`read_log_table_with`] and `evaluate::read_log`); some but not all of them is an error at the
+/// header.
+pub fn log_kind(table: &Table) -> Result<MeasureKind> {
+    match ["rx", "ry", "rz"].iter().filter(|c| table.has(c)).count() {
+        0 => Ok(MeasureKind::Points),
+        3 => Ok(MeasureKind::Poses),
+        _ => Err(Error::input(
+            Location::line(&table.source, 1),
+            "a pose log needs all of rx, ry, rz; the header has only some of them",
+        )),
+    }
 }
 
 /// The points of a table read by [`read_log_table`] (orientation columns, if any, are ignored).

@@ -652,10 +652,7 @@ pub fn summary(r: &Report) -> String {
         "plan {}: {} {} by criterion {}{}{}, from {} admissible configurations ({} drawn)\n",
         r.robot,
         r.count,
-        match r.measure {
-            MeasureKind::Poses => "poses",
-            _ => "points",
-        },
+        r.measure.value(),
         r.criterion.name(),
         if r.augmented > 0 {
             format!(" topping up {} measured", r.augmented)
