@@ -373,3 +373,32 @@ fn bad_flag_values_are_usage_errors() {
         fails(&[flag, value, "tests/data/logs_joints_deg.csv"], flag, what);
     }
 }
+
+/// A log with some but not all of a pose log's orientation columns is refused at its header,
+/// by identify's reader and by evaluate's alike (`measure::logs::log_kind`), with what to add.
+#[test]
+fn some_orientation_columns_are_refused_by_identify_and_evaluate_alike() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("partial.csv");
+    let mut text = String::from("q1,q2,q3,q4,q5,q6,x,y,z,rx,rz\n");
+    for i in 0..30 {
+        let a = i as f64 * 0.05;
+        text += &format!("{a},-1,1.2,{a},0.5,0.1,400,{},300,0.1,0.2\n", 100.0 + a);
+    }
+    std::fs::write(&log, text).unwrap();
+    let log = log.to_str().unwrap();
+    let out = dir.path().join("cal.toml");
+    for args in [
+        vec!["identify", "--robot", UR5, "-o", out.to_str().unwrap(), log],
+        vec!["evaluate", "--robot", UR5, log],
+    ] {
+        kincal()
+            .args(&args)
+            .assert()
+            .code(2)
+            .stderr(predicate::str::contains(format!(
+                "{log}:1: a pose log needs all of rx, ry, rz; the header has only some of them"
+            )));
+    }
+    assert!(!out.exists());
+}

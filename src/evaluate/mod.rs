@@ -34,7 +34,7 @@ use stats::{AxisStats, LengthStats, PooledStats};
 /// `format` says how the log is written (column map, separators, units; see `docs/logs.md`).
 pub fn read_log(input: &Input, robot: &Robot, format: &LogFormat) -> Result<(Table, MeasureKind)> {
     let mut numeric = joint_names(robot.dof());
-    numeric.extend(["x", "y", "z", "rx", "ry", "rz"].map(String::from));
+    numeric.extend(MeasureKind::log_columns().into_iter().map(String::from));
     numeric.extend(crate::measure::payload::PAYLOAD_COLUMNS.map(String::from));
     let spec = TableSpec::default()
         .optional(&numeric)

@@ -45,6 +45,29 @@ impl MeasureKind {
         }
     }
 
+    /// Every measured column of a point or pose log's kinds ([`MeasureKind::LOGS`]), each once:
+    /// what a log reader reads before it knows the kind.
+    pub fn log_columns() -> Vec<&'static str> {
+        let mut all: Vec<&'static str> = Vec::new();
+        for k in MeasureKind::LOGS {
+            for c in k.columns() {
+                if !all.contains(c) {
+                    all.push(c);
+                }
+            }
+        }
+        all
+    }
+
+    /// The kind in the singular, as messages name a log of it ("a pose log").
+    pub fn noun(self) -> &'static str {
+        match self {
+            MeasureKind::Points => "point",
+            MeasureKind::Poses => "pose",
+            MeasureKind::Planes => "touch",
+        }
+    }
+
     /// The measured columns a log of this kind has (besides the joints).
     pub fn columns(self) -> &'static [&'static str] {
         match self {
@@ -233,6 +256,27 @@ impl Measurements {
         match self {
             Measurements::Points(p) => Measurements::Points(p.subset(idx)),
             Measurements::Poses(p) => Measurements::Poses(p.subset(idx)),
+        }
+    }
+    /// The measurements of kind `kind` (a kind of [`MeasureKind::LOGS`]) from a log's columns:
+    /// `n` rows of joint values `q` (`dof` per row, internal units) and their `payload`, the
+    /// measured values from the kind's own columns, each taken from the table by `take` and
+    /// converted from the log's `units` by the kind's reader (`Points::from_columns`,
+    /// `Poses::from_columns`). A kind that is not a tool-frame log reads as points.
+    pub fn from_columns(
+        kind: MeasureKind,
+        n: usize,
+        dof: usize,
+        q: Vec<f64>,
+        payload: Vec<Option<crate::measure::payload::Payload>>,
+        take: &mut dyn FnMut(&str) -> Vec<f64>,
+        units: crate::units::Units,
+    ) -> Measurements {
+        match kind {
+            MeasureKind::Poses => {
+                Measurements::Poses(Poses::from_columns(n, dof, q, payload, take, units))
+            }
+            _ => Measurements::Points(Points::from_columns(n, dof, q, payload, take, units)),
         }
     }
     /// Measurements at the joint values `configs` of a robot with `dof` joints, with placeholder

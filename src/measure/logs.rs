@@ -215,9 +215,14 @@ pub fn read_log_table_with(
     robot: &Robot,
     format: &LogFormat,
 ) -> Result<(Table, MeasureKind)> {
-    // Read with the optional orientation columns, then decide.
+    // Read with the optional columns of the richer kinds (orientations), then decide.
     let mut s = spec(robot, false).with_format(format, robot);
-    s.optional.extend(["rx", "ry", "rz"].map(String::from));
+    let points = MeasureKind::LOGS[0].columns();
+    s.optional.extend(
+        (MeasureKind::log_columns().into_iter())
+            .filter(|c| !points.contains(c))
+            .map(String::from),
+    );
     let table = read_table(input, &s).map_err(|e| match e {
         Error::Input { location, message } if message.starts_with("missing column 'q") => {
             Error::input(
@@ -242,19 +247,37 @@ pub fn read_log_table_with(
     Ok((table, kind))
 }
 
-/// Which kind of tool-frame log a table with the columns x, y, z is: a pose log when it has the
-/// orientation columns of [`MeasureKind::Poses`] as well, else a point log (the one rule of
-/// [`read_log_table_with`] and `evaluate::read_log`); some but not all of them is an error at the
-/// header.
+/// Which kind of tool-frame log a table with the columns of the first of
+/// [`MeasureKind::LOGS`] (x, y, z) is: the last kind of that list whose columns
+/// ([`MeasureKind::columns`]) the table has all of (a pose log when it has rx, ry, rz as well,
+/// else a point log); a kind whose own columns, beyond those of the kinds before it, are there
+/// only in part is an error at the header. The one rule of [`read_log_table_with`] and
+/// `evaluate::read_log`.
 pub fn log_kind(table: &Table) -> Result<MeasureKind> {
-    match ["rx", "ry", "rz"].iter().filter(|c| table.has(c)).count() {
-        0 => Ok(MeasureKind::Points),
-        3 => Ok(MeasureKind::Poses),
-        _ => Err(Error::input(
-            Location::line(&table.source, 1),
-            "a pose log needs all of rx, ry, rz; the header has only some of them",
-        )),
+    let mut kind = MeasureKind::LOGS[0];
+    for (i, k) in MeasureKind::LOGS.iter().enumerate().skip(1) {
+        let before: Vec<&str> = (MeasureKind::LOGS[..i].iter())
+            .flat_map(|b| b.columns().iter().copied())
+            .collect();
+        let own: Vec<&str> = (k.columns().iter().copied())
+            .filter(|c| !before.contains(c))
+            .collect();
+        match own.iter().filter(|c| table.has(c)).count() {
+            0 => {}
+            m if m == own.len() => kind = *k,
+            _ => {
+                return Err(Error::input(
+                    Location::line(&table.source, 1),
+                    format!(
+                        "a {} log needs all of {}; the header has only some of them",
+                        k.noun(),
+                        own.join(", ")
+                    ),
+                ))
+            }
+        }
     }
+    Ok(kind)
 }
 
 /// The points of a table read by [`read_log_table`] (orientation columns, if any, are ignored).
@@ -319,23 +342,8 @@ pub fn measurements_consuming<T>(
         assert_eq!(v.len(), n, "column {name} has {} of {n} rows", v.len());
         v
     };
-    // Orientations first (the largest), then positions, then joints: each column is dropped
-    // at the end of its loop.
-    let r = (kind == MeasureKind::Poses).then(|| {
-        let mut r = vec![nalgebra::Matrix3::zeros(); n];
-        let (rx, ry, rz) = (take("rx"), take("ry"), take("rz"));
-        for (i, m) in r.iter_mut().enumerate() {
-            *m = rpy_matrix([u.ang_in(rx[i]), u.ang_in(ry[i]), u.ang_in(rz[i])]);
-        }
-        r
-    });
-    let mut p = vec![Vector3::zeros(); n];
-    for k in 0..3 {
-        let c = take(["x", "y", "z"][k]);
-        for (pi, &v) in p.iter_mut().zip(&c) {
-            pi[k] = u.len_in(v);
-        }
-    }
+    // The joints, then the kind's own columns (`Measurements::from_columns`): each column is
+    // dropped once converted.
     let dof = robot.dof();
     let mut q = vec![0.0; n * dof];
     for (k, (name, quantity)) in joint_names(dof)
@@ -348,18 +356,9 @@ pub fn measurements_consuming<T>(
             q[i * dof + k] = u.to_internal(quantity, v);
         }
     }
+    let data = super::Measurements::from_columns(kind, n, dof, q, payload, &mut take, u);
     // Columns not converted (orientations of a pose log read as points) go too.
     table.numeric.clear();
-    let data = match r {
-        Some(r) => super::Measurements::Poses(Poses {
-            dof,
-            q,
-            p,
-            r,
-            payload,
-        }),
-        None => super::Measurements::Points(Points { dof, q, p, payload }),
-    };
     Ok((data, meta, checked))
 }
 

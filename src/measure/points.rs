@@ -20,6 +20,27 @@ pub struct Points {
 }
 
 impl Points {
+    /// The measurements of a log's columns: the joint values `q` (`dof` per row, internal
+    /// units) and the measured points from the columns x, y, z, each taken from the table by
+    /// `take` (which frees it once converted) and converted to mm (`units`); the rows'
+    /// `payload`. The log reader of this kind (`measure::logs::measurements_consuming` through
+    /// [`super::Measurements::from_columns`]).
+    pub fn from_columns(
+        n: usize,
+        dof: usize,
+        q: Vec<f64>,
+        payload: Vec<Option<Payload>>,
+        take: &mut dyn FnMut(&str) -> Vec<f64>,
+        units: crate::units::Units,
+    ) -> Self {
+        Points {
+            dof,
+            q,
+            p: positions(n, take, units),
+            payload,
+        }
+    }
+
     /// An empty set for a robot with `dof` joints.
     pub fn new(dof: usize) -> Self {
         Points {
@@ -114,4 +135,21 @@ pub fn concat_payload<'a>(
         }
     }
     out
+}
+
+/// The measured positions of `n` rows from the columns x, y, z (each taken and freed in turn),
+/// in mm: what a point and a pose log share.
+pub(crate) fn positions(
+    n: usize,
+    take: &mut dyn FnMut(&str) -> Vec<f64>,
+    units: crate::units::Units,
+) -> Vec<Vector3<f64>> {
+    let mut p = vec![Vector3::zeros(); n];
+    for k in 0..3 {
+        let c = take(["x", "y", "z"][k]);
+        for (pi, &v) in p.iter_mut().zip(&c) {
+            pi[k] = units.len_in(v);
+        }
+    }
+    p
 }

@@ -25,6 +25,39 @@ pub struct Poses {
 }
 
 impl Poses {
+    /// The measurements of a log's columns: the joint values `q` (`dof` per row, internal
+    /// units), the measured orientations from the columns rx, ry, rz (roll, pitch, yaw,
+    /// converted to rad) and the positions from x, y, z (to mm), in the log's `units`, each
+    /// column taken from the table by `take` (which frees it once converted), orientations
+    /// first; the rows' `payload`. The log reader of this kind
+    /// (`measure::logs::measurements_consuming` through [`super::Measurements::from_columns`]).
+    pub fn from_columns(
+        n: usize,
+        dof: usize,
+        q: Vec<f64>,
+        payload: Vec<Option<Payload>>,
+        take: &mut dyn FnMut(&str) -> Vec<f64>,
+        units: crate::units::Units,
+    ) -> Self {
+        let mut r = vec![Matrix3::zeros(); n];
+        let (rx, ry, rz) = (take("rx"), take("ry"), take("rz"));
+        for (i, m) in r.iter_mut().enumerate() {
+            *m = crate::kinematics::rpy_matrix([
+                units.ang_in(rx[i]),
+                units.ang_in(ry[i]),
+                units.ang_in(rz[i]),
+            ]);
+        }
+        drop((rx, ry, rz));
+        Poses {
+            dof,
+            q,
+            p: super::points::positions(n, take, units),
+            r,
+            payload,
+        }
+    }
+
     /// An empty set for a robot with `dof` joints.
     pub fn new(dof: usize) -> Self {
         Poses {
