@@ -166,12 +166,7 @@ fn measured_checked(
     use crate::measure::plausibility;
     let reach = nominal.reach();
     Measured::consuming(table, kind, nominal, |table| {
-        plausibility::check_range(table, nominal, reach)?;
-        let idx = crate::solve::sample_blocks(table.len(), plausibility::SAMPLE_ROWS);
-        Ok(["rx", "ry", "rz"]
-            .iter()
-            .map(|c| table.get(c).map(|v| idx.iter().map(|&i| v[i]).collect()))
-            .collect::<Option<Vec<Vec<f64>>>>())
+        plausibility::check_table(table, nominal, reach)
     })
 }
 
@@ -186,16 +181,7 @@ fn check_plausible(
     fixed: bool,
 ) -> Result<()> {
     use crate::measure::plausibility;
-    let idx = crate::solve::sample_blocks(data.len(), plausibility::SAMPLE_ROWS);
-    let sample = plausibility::Sample {
-        joints: idx.iter().map(|&i| data.joints(i)).collect(),
-        points: idx.iter().map(|&i| data.positions()[i]).collect(),
-        rot: match (rot, data.orientations().is_some()) {
-            (Some(r), true) if r.len() == 3 => Some([&r[0][..], &r[1][..], &r[2][..]]),
-            _ => None,
-        },
-    };
-    plausibility::check_units(nominal, &sample, format, source, fixed)?;
+    plausibility::check_units_sampled(nominal, &data.measurements, rot, format, source, fixed)?;
     let chain = nominal.chain();
     // Every row's forward kinematics on all cores, in row order (the same points on any number).
     let model: Vec<_> = evaluate::in_order_with(

@@ -703,23 +703,16 @@ fn read_measurements(
     // read the table before that.
     let reach = robot.reach();
     let (data, meta, rot) = measurements_consuming(&mut table, robot, read_as, |table| {
-        plausibility::check_range(table, robot, reach)?;
-        let idx = crate::solve::sample_blocks(table.len(), plausibility::SAMPLE_ROWS);
-        Ok(["rx", "ry", "rz"]
-            .iter()
-            .map(|c| table.get(c).map(|v| idx.iter().map(|&i| v[i]).collect()))
-            .collect::<Option<Vec<Vec<f64>>>>())
+        plausibility::check_table(table, robot, reach)
     })?;
-    let idx = crate::solve::sample_blocks(data.len(), plausibility::SAMPLE_ROWS);
-    let sample = plausibility::Sample {
-        joints: idx.iter().map(|&i| data.joints(i)).collect(),
-        points: idx.iter().map(|&i| data.position(i)).collect(),
-        rot: match (&rot, data.has_orientation()) {
-            (Some(r), true) => Some([&r[0][..], &r[1][..], &r[2][..]]),
-            _ => None,
-        },
-    };
-    plausibility::check_units(robot, &sample, format, &table.source, fixed_base)?;
+    plausibility::check_units_sampled(
+        robot,
+        &data,
+        rot.as_deref(),
+        format,
+        &table.source,
+        fixed_base,
+    )?;
     Ok((data, meta))
 }
 

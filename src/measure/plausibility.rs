@@ -396,26 +396,40 @@ pub fn check_units(
     Ok(())
 }
 
-/// The [`Sample`] of a table read as points or poses, with the points and joints already
-/// converted (`joints` per row, `points` mm).
-pub fn sample_of<'a>(
-    table: &'a Table,
-    joints: Vec<&'a [f64]>,
-    points: Vec<Vector3<f64>>,
-    poses: bool,
-) -> Sample<'a> {
-    Sample {
-        joints,
-        points,
-        rot: if poses {
-            match (table.get("rx"), table.get("ry"), table.get("rz")) {
-                (Some(a), Some(b), Some(c)) => Some([a, b, c]),
-                _ => None,
-            }
-        } else {
-            None
+/// The checks of a point or pose log's table made before its numeric columns are converted
+/// and freed (`measure::logs::measurements_consuming`), as identify and evaluate read their
+/// logs: the range check ([`check_range`]), then the orientation columns `rx, ry, rz` of the rows
+/// the unit check samples (`sample_blocks(n, SAMPLE_ROWS)`, so the same rows and verdict as a
+/// check of the whole table's columns), handed to [`check_units_sampled`].
+pub fn check_table(table: &Table, robot: &Robot, reach: f64) -> Result<Option<Vec<Vec<f64>>>> {
+    check_range(table, robot, reach)?;
+    let idx = crate::solve::sample_blocks(table.len(), SAMPLE_ROWS);
+    Ok(["rx", "ry", "rz"]
+        .iter()
+        .map(|c| table.get(c).map(|v| idx.iter().map(|&i| v[i]).collect()))
+        .collect::<Option<Vec<Vec<f64>>>>())
+}
+
+/// [`check_units`] on the rows [`check_table`] sampled, with the converted measurements `data`
+/// and the sampled orientation columns `rot` (used when `data` has orientations).
+pub fn check_units_sampled(
+    robot: &Robot,
+    data: &super::Measurements,
+    rot: Option<&[Vec<f64>]>,
+    format: &LogFormat,
+    source: &str,
+    fixed: bool,
+) -> Result<()> {
+    let idx = crate::solve::sample_blocks(data.len(), SAMPLE_ROWS);
+    let sample = Sample {
+        joints: idx.iter().map(|&i| data.joints(i)).collect(),
+        points: idx.iter().map(|&i| data.position(i)).collect(),
+        rot: match (rot, data.has_orientation()) {
+            (Some(r), true) if r.len() == 3 => Some([&r[0][..], &r[1][..], &r[2][..]]),
+            _ => None,
         },
-    }
+    };
+    check_units(robot, &sample, format, source, fixed)
 }
 
 /// Largest plausible change of one length parameter by calibration, as a fraction of the reach.
