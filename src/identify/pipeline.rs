@@ -522,8 +522,7 @@ pub(crate) fn fit(
         train.len(),
         &norms,
         cfg.robust.loss,
-        &|p, x| crate::solve::solver::solve(SolverKind::Lm, p, x, &cfg.options),
-    )?;
+    );
     Ok(FitResult {
         outliers,
         convergence,

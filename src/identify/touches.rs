@@ -27,7 +27,7 @@ use crate::measure::planes::{check_touches, Planes, Touches};
 use crate::measure::MeasureKind;
 use crate::params::ParamSet;
 use crate::robot::Robot;
-use crate::solve::lm::{self, inverse_normal};
+use crate::solve::lm::inverse_normal;
 use crate::solve::robust::{self, Loss};
 use crate::solve::solver::SolverKind;
 use crate::solve::{identifiability, normal_equations};
@@ -398,10 +398,7 @@ impl pipeline::Front for TouchInput<'_> {
         }
         let abs = |v: &[f64]| v.iter().map(|d| d.abs()).collect::<Vec<f64>>();
         let (norms_start, norms) = (abs(&all_before), abs(&all_after));
-        let outlier_list =
-            robust::find_outliers(&prob, &x, train.len(), &norms, cfg.robust.loss, &|p, x0| {
-                lm::solve(p, x0, &cfg.options.lm)
-            })?;
+        let outlier_list = robust::find_outliers(&prob, &x, train.len(), &norms, cfg.robust.loss);
         let joints: Vec<&[f64]> = (0..train.len()).map(|i| train.joints(i)).collect();
         let names = free.names();
         let ending = pipeline::Ending {
@@ -561,7 +558,7 @@ mod tests {
         assert_scaled, paper_touches, puma, table4_robot, GENERAL, KNOWN, ORIENTED, TABLE4,
     };
     use crate::params;
-    use crate::solve::lm::LmOptions;
+    use crate::solve::lm::{self, LmOptions};
     use crate::units::Units;
 
     fn run_fit(text: &str, truth: &Robot, noise: f64, cfg: &Config) -> Identified {

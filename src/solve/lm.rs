@@ -168,6 +168,24 @@ fn scaled(n: &Normal, d: &[f64]) -> (DMatrix<f64>, DVector<f64>) {
     (a, g)
 }
 
+/// The damped Gauss-Newton step of the normal equations `n`: `h = D^-1 h_s` with
+/// `(A_s + mu I) h_s = -g_s` on the column-scaled system (`A_s` has a unit diagonal wherever
+/// `J^T J` has a positive one, so this is Marquardt's scaling; `mu = 0`: the Gauss-Newton step
+/// itself). `None` when the damped matrix is not numerically positive definite or the step is
+/// not finite.
+pub(crate) fn damped_step(n: &Normal, mu: f64) -> Option<Vec<f64>> {
+    let d = column_scales(n);
+    let (mut a, g) = scaled(n, &d);
+    if mu > 0.0 {
+        for i in 0..d.len() {
+            a[(i, i)] += mu;
+        }
+    }
+    let h = cholesky(a)?.solve(&(-g));
+    let step: Vec<f64> = h.iter().zip(&d).map(|(h, d)| h / d).collect();
+    step.iter().all(|v| v.is_finite()).then_some(step)
+}
+
 /// Column norms of the Jacobian from `J^T J` (1 for columns that are zero).
 pub fn column_scales(n: &Normal) -> Vec<f64> {
     (0..n.jtj.nrows())

@@ -26,7 +26,7 @@
 //! [`MIN_SPREAD`] so that rounding noise of an exact fit is not called an outlier.
 
 use super::solver::{self, Solution, SolverKind, SolverOptions};
-use super::{map_chunks, BlockSink, Problem};
+use super::{map_chunks, BlockSink, Normal, Problem};
 use crate::error::Result;
 use serde::Serialize;
 use std::ops::Range;
@@ -365,25 +365,271 @@ pub fn dropped_warning(dropped: &[OutlierRow], source: &str) -> String {
 
 /// The outliers of a fit at `x` whose block norms are `norms`. Least squares can hide an outlier
 /// by bending toward it, so when a least-squares answer shows any, they are taken from a Cauchy
-/// refit from it instead (clean logs pay nothing).
+/// refit from it instead ([`cauchy_refit`]; clean logs pay nothing).
 pub fn find_outliers(
     problem: &dyn Problem,
     x: &[f64],
     n: usize,
     norms: &[f64],
     loss: Loss,
-    ls: &LeastSquares,
-) -> Result<Vec<Outlier>> {
+) -> Vec<Outlier> {
     let first = outliers(norms);
     if first.is_empty() || loss != Loss::LeastSquares {
-        return Ok(first);
+        return first;
     }
-    let cauchy = RobustOptions {
-        loss: Loss::Cauchy,
-        ..Default::default()
+    let refit = cauchy_refit(problem, x, n);
+    outliers(&block_norms(problem, &refit.x, n))
+}
+
+/// Most rounds of [`cauchy_refit`].
+pub const REFIT_MAX_ROUNDS: usize = 100;
+
+/// [`cauchy_refit`] stops when no block's `sqrt` weight moved by more than this relative to
+/// itself (to `max(w, 1e-3)`, as [`solve`]'s rounds) and the objective by no more than this
+/// relative to itself from one round to the next.
+pub const REFIT_TOLERANCE: f64 = 1e-9;
+
+/// A rise of the objective within this fraction of it is its rounding, not a failed step.
+const REFIT_ROUNDING: f64 = 1e-12;
+
+/// Largest damping of [`cauchy_refit`]'s steps.
+const REFIT_MU_MAX: f64 = 1e16;
+
+/// Smallest radial factor `beta` the rows of [`Corrected`] carry; blocks with less (residual
+/// norms near or beyond the loss scale) keep their reweighted rows and have their radial
+/// curvature corrected in the matrix instead ([`newton_system`]).
+const BETA_MIN: f64 = 0.1;
+
+/// A problem whose measurement blocks carry the Cauchy loss's second-order correction at fixed
+/// per-block factors (Triggs et al. 2000, section 4.3): block `b` with residual `r`, Jacobian
+/// `J`, `sqrt` weight `sqrt(w)` and radial factor `beta` becomes `r' = sqrt(w) / beta r`,
+/// `J' = sqrt(w) (I - (1 - beta) u u^T) J` with `u = r / |r|`, so that `J'^T r' = w J^T r` (the
+/// robust gradient) and `J'^T J' = w J^T (I - (1 - beta^2) u u^T) J` (the block's curvature).
+/// Blocks past the end of `factors` (a prior) are unchanged.
+struct Corrected<'a> {
+    inner: &'a dyn Problem,
+    /// `(sqrt(w), beta)` per measurement block.
+    factors: Vec<(f64, f64)>,
+}
+
+impl Corrected<'_> {
+    /// Block `b`'s corrected residual and Jacobian into `r2` and `j2`; `t` is scratch.
+    fn correct(&self, b: usize, r: &[f64], j: &[f64], out: &mut Scratch) {
+        let Scratch { r2, j2, t } = out;
+        r2.clear();
+        j2.clear();
+        let Some(&(sw, beta)) = self.factors.get(b) else {
+            r2.extend_from_slice(r);
+            j2.extend_from_slice(j);
+            return;
+        };
+        r2.extend(r.iter().map(|v| v * sw / beta));
+        j2.extend(j.iter().map(|v| v * sw));
+        let norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if j.is_empty() || beta == 1.0 || norm == 0.0 {
+            return;
+        }
+        let k = j.len() / r.len();
+        // t = u^T J, then J' = sqrt(w) J - sqrt(w) (1 - beta) u t.
+        t.clear();
+        t.resize(k, 0.0);
+        for (row, ri) in j.chunks_exact(k).zip(r) {
+            let u = ri / norm;
+            for (tc, jc) in t.iter_mut().zip(row) {
+                *tc += u * jc;
+            }
+        }
+        let f = sw * (1.0 - beta);
+        for (row, ri) in j2.chunks_exact_mut(k).zip(r) {
+            let u = f * (ri / norm);
+            for (jc, tc) in row.iter_mut().zip(t.iter()) {
+                if *tc != 0.0 {
+                    *jc -= u * tc;
+                }
+            }
+        }
+    }
+}
+
+/// Scratch of [`Corrected::correct`].
+#[derive(Default)]
+struct Scratch {
+    r2: Vec<f64>,
+    j2: Vec<f64>,
+    t: Vec<f64>,
+}
+
+impl Problem for Corrected<'_> {
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+    fn blocks(&self) -> usize {
+        self.inner.blocks()
+    }
+    fn max_rows(&self) -> usize {
+        self.inner.max_rows()
+    }
+    fn eval(&self, x: &[f64], range: Range<usize>, want_jac: bool, sink: &mut BlockSink) {
+        let mut s = Scratch::default();
+        self.inner.eval(x, range, want_jac, &mut |b, r, j| {
+            self.correct(b, r, j, &mut s);
+            sink(b, &s.r2, &s.j2);
+        });
+    }
+    fn eval_list(&self, x: &[f64], blocks: &[usize], want_jac: bool, sink: &mut BlockSink) {
+        let mut s = Scratch::default();
+        self.inner.eval_list(x, blocks, want_jac, &mut |i, r, j| {
+            self.correct(blocks[i], r, j, &mut s);
+            sink(i, &s.r2, &s.j2);
+        });
+    }
+    fn magnitude(&self) -> f64 {
+        self.inner.magnitude()
+    }
+}
+
+/// The Newton system of the Cauchy objective `sum_b rho(|r_b|)` at scale `c` (least squares on
+/// the blocks past the first `n`, a prior) at `x`, where the residual norms are `norms`: with
+/// `s = |r| / c`, `w = 1 / (1 + s^2)` and `u = r / |r|`, the gradient `sum_b w J^T r` and the
+/// Gauss-Newton curvature of the robust loss (Triggs et al. 2000, section 4.3, the
+/// "second-order correction" of iteratively reweighted least squares) `sum_b w J^T (I - (1 -
+/// beta^2) u u^T) J` with `beta^2 = (1 - s^2) / (1 + s^2)` (the ratio `1 + 2 z rho''(z) /
+/// rho'(z)` at `z = |r|^2` for `rho(z) = c^2 ln(1 + z / c^2)`). Blocks with `beta^2 >=`
+/// [`BETA_MIN`]`^2` carry it in their rows ([`Corrected`]); the others (near and beyond the
+/// scale, where the curvature along `u` is small or negative) keep their reweighted rows and
+/// have `w (1 - beta^2) (J^T u) (J^T u)^T` taken off the matrix, one block after the other in
+/// block order. The returned matrix may be indefinite far from a minimum.
+fn newton_system(problem: &dyn Problem, x: &[f64], norms: &[f64], c: f64) -> Normal {
+    let k = problem.dim();
+    let radial = |r: f64| {
+        let s2 = (r / c).powi(2);
+        (1.0 - s2) / (1.0 + s2)
     };
-    let (sol, _) = solve_with(problem, x, n, &cauchy, ls)?;
-    Ok(outliers(&block_norms(problem, &sol.x, n)))
+    let factors: Vec<(f64, f64)> = norms
+        .iter()
+        .map(|&r| {
+            let b2 = radial(r);
+            let beta = if b2 >= BETA_MIN * BETA_MIN {
+                b2.sqrt()
+            } else {
+                1.0
+            };
+            (Loss::Cauchy.weight(r, c).sqrt(), beta)
+        })
+        .collect();
+    let down: Vec<usize> = (0..norms.len())
+        .filter(|&b| norms[b] > 0.0 && radial(norms[b]) < BETA_MIN * BETA_MIN)
+        .collect();
+    let mut ne = super::normal_equations(
+        &Corrected {
+            inner: problem,
+            factors,
+        },
+        x,
+    );
+    let mut v = vec![0.0; k];
+    let mut nz: Vec<usize> = Vec::with_capacity(k);
+    problem.eval_list(x, &down, true, &mut |i, r, j| {
+        let norm = norms[down[i]];
+        let coef = Loss::Cauchy.weight(norm, c) * (1.0 - radial(norm));
+        v.iter_mut().for_each(|e| *e = 0.0);
+        for (row, ri) in j.chunks_exact(k).zip(r) {
+            let u = ri / norm;
+            for (e, jc) in v.iter_mut().zip(row) {
+                *e += u * jc;
+            }
+        }
+        nz.clear();
+        nz.extend((0..k).filter(|&e| v[e] != 0.0));
+        let m = ne.jtj.as_mut_slice();
+        for &a in &nz {
+            let f = coef * v[a];
+            let col = &mut m[a * k..(a + 1) * k];
+            for &e in &nz {
+                col[e] -= f * v[e];
+            }
+        }
+    });
+    ne
+}
+
+/// What [`cauchy_refit`] did.
+#[derive(Debug, Clone)]
+pub struct Refit {
+    /// The answer.
+    pub x: Vec<f64>,
+    /// Rounds (each one pass over the data with the Jacobian).
+    pub rounds: usize,
+    /// Whether the weights and the objective settled within [`REFIT_TOLERANCE`].
+    pub settled: bool,
+}
+
+/// The Cauchy fit from the least-squares answer `x0` (of a problem whose first `n` blocks are
+/// measurements) that [`find_outliers`] takes the outliers from: the fixed point of
+/// [`solve_with`]'s reweighting with the Cauchy loss and the default scale (the weights
+/// `w = 1 / (1 + s^2)` at the scale [`default_scale`] of the current residuals, and `x` the
+/// weighted least-squares answer with them), reached by one damped Newton step per round
+/// ([`newton_system`]) instead of a whole least-squares solve per round: Holland and Welsch 1977
+/// reweighting with each round one robustified Gauss-Newton step, as in Triggs et al., "Bundle
+/// adjustment - a modern synthesis", 2000, section 4.3. A step is taken when it does not raise
+/// the Cauchy objective at the round's scale (beyond its rounding, [`REFIT_ROUNDING`]), else it
+/// is damped (`(A_s + mu I) h_s = -g_s` on the column-scaled system) until it does. Converged
+/// when, from one round to the next, no `sqrt` weight moves by more than [`REFIT_TOLERANCE`]
+/// relative to itself and the objective by no more than that relative to itself; at most
+/// [`REFIT_MAX_ROUNDS`] rounds.
+pub fn cauchy_refit(problem: &dyn Problem, x0: &[f64], n: usize) -> Refit {
+    let all = problem.blocks();
+    let mut x = x0.to_vec();
+    let mut norms = block_norms(problem, &x, all);
+    let mut prev: Option<(Vec<f64>, f64)> = None;
+    let mut mu = 0.0f64;
+    let finish = |x, rounds, settled| Refit { x, rounds, settled };
+    for round in 0..REFIT_MAX_ROUNDS {
+        let scale = default_scale(&norms[..n]);
+        let sw: Vec<f64> = norms[..n]
+            .iter()
+            .map(|&r| Loss::Cauchy.weight(r, scale).sqrt())
+            .collect();
+        let cost = |v: &[f64]| -> f64 {
+            let m: f64 = v[..n].iter().map(|&r| Loss::Cauchy.rho(r, scale)).sum();
+            m + v[n..].iter().map(|r| r * r).sum::<f64>()
+        };
+        let here = cost(&norms);
+        if let Some((pw, pc)) = &prev {
+            let weights = sw
+                .iter()
+                .zip(pw)
+                .all(|(a, b)| (a - b).abs() <= REFIT_TOLERANCE * b.max(1e-3));
+            if weights && (here - pc).abs() <= REFIT_TOLERANCE * here {
+                return finish(x, round, true);
+            }
+        }
+        let ne = newton_system(problem, &x, &norms[..n], scale);
+        loop {
+            let step = super::lm::damped_step(&ne, mu);
+            let trial = step.map(|h| {
+                let xn: Vec<f64> = x.iter().zip(&h).map(|(a, b)| a + b).collect();
+                let nn = block_norms(problem, &xn, all);
+                (xn, nn)
+            });
+            match trial {
+                Some((xn, nn)) if cost(&nn) - here <= REFIT_ROUNDING * here => {
+                    x = xn;
+                    norms = nn;
+                    mu = if mu <= 1e-9 { 0.0 } else { mu / 10.0 };
+                    break;
+                }
+                _ => {
+                    mu = if mu == 0.0 { 1e-3 } else { mu * 10.0 };
+                    if mu > REFIT_MU_MAX {
+                        return finish(x, round + 1, false);
+                    }
+                }
+            }
+        }
+        prev = Some((sw, here));
+    }
+    finish(x, REFIT_MAX_ROUNDS, false)
 }
 
 /// What a robust fit did.
@@ -556,6 +802,114 @@ mod tests {
         let norms = block_norms(&p, &run(Loss::Cauchy), 60);
         let o: Vec<usize> = outliers(&norms).iter().map(|o| o.block).collect();
         assert_eq!(o, vec![7, 40]);
+    }
+
+    /// `y = a exp(b t)` with gross outliers and a ridge prior block on `(a, b)` after the
+    /// measurements: nonlinear, and with a block past `n`.
+    struct ExpPrior {
+        t: Vec<f64>,
+        y: Vec<f64>,
+    }
+    impl Problem for ExpPrior {
+        fn dim(&self) -> usize {
+            2
+        }
+        fn blocks(&self) -> usize {
+            self.t.len() + 1
+        }
+        fn max_rows(&self) -> usize {
+            2
+        }
+        fn eval(&self, x: &[f64], range: Range<usize>, want_jac: bool, sink: &mut BlockSink) {
+            for i in range {
+                if i == self.t.len() {
+                    let jac: &[f64] = if want_jac { &[0.1, 0.0, 0.0, 0.1] } else { &[] };
+                    sink(i, &[0.1 * x[0], 0.1 * x[1]], jac);
+                    continue;
+                }
+                let e = ((x[1] - 1.3) * self.t[i]).exp();
+                let r = (x[0] + 2.5) * e - self.y[i];
+                let jac = [e, (x[0] + 2.5) * self.t[i] * e];
+                sink(i, &[r], if want_jac { &jac } else { &[] });
+            }
+        }
+    }
+
+    fn exp_with_outliers() -> ExpPrior {
+        let t: Vec<f64> = (0..80).map(|i| i as f64 / 40.0).collect();
+        let mut y: Vec<f64> = t
+            .iter()
+            .enumerate()
+            .map(|(i, t)| 2.5 * (-1.3 * t).exp() + 0.01 * ((i as f64) * 2.3).sin())
+            .collect();
+        y[5] += 3.0;
+        y[33] -= 2.0;
+        y[61] += 1.5;
+        ExpPrior { t, y }
+    }
+
+    /// The gradient `sum_b w_b J_b^T r_b` (prior blocks with weight 1) at `x`, with the Cauchy
+    /// weights at the default scale of the residuals there, and that scale.
+    fn robust_gradient(p: &dyn Problem, x: &[f64], n: usize) -> (Vec<f64>, f64) {
+        let norms = block_norms(p, x, n);
+        let c = default_scale(&norms);
+        let scale = norms
+            .iter()
+            .map(|&r| Loss::Cauchy.weight(r, c).sqrt())
+            .collect();
+        let ne = crate::solve::normal_equations(&Weighted { inner: p, scale }, x);
+        (ne.jtr.iter().copied().collect(), c)
+    }
+
+    #[test]
+    fn the_cauchy_refit_reaches_the_reweighting_fixed_point() {
+        let line = line_with_outliers();
+        let exp = exp_with_outliers();
+        let cases: [(&dyn Problem, usize, Vec<usize>); 2] =
+            [(&line, 60, vec![7, 40]), (&exp, 80, vec![5, 33, 61])];
+        for (p, n, expected) in cases {
+            let ls = crate::solve::lm::solve(p, &[0.0, 0.0], &LmOptions::default()).unwrap();
+            let refit = cauchy_refit(p, &ls.x, n);
+            assert!(refit.settled, "{refit:?}");
+            assert!(refit.rounds < 20, "{refit:?}");
+            // The answer is the fixed point: the weighted gradient vanishes at its own weights,
+            // while at the least-squares answer it does not.
+            let (g, c) = robust_gradient(p, &refit.x, n);
+            let (g0, _) = robust_gradient(p, &ls.x, n);
+            let size = |g: &[f64]| g.iter().map(|v| v * v).sum::<f64>().sqrt();
+            assert!(size(&g) < 1e-9 * size(&g0), "{g:?} {g0:?} (scale {c})");
+            // The same outliers as the reweighting of `solve_with` with whole solves.
+            let tight = LmOptions {
+                ftol: 1e-15,
+                xtol: 1e-15,
+                gtol: 1e-15,
+                ..LmOptions::default()
+            };
+            let cauchy = RobustOptions {
+                loss: Loss::Cauchy,
+                ..Default::default()
+            };
+            let (whole, _) = solve_with(p, &ls.x, n, &cauchy, &|q, x| {
+                crate::solve::lm::solve(q, x, &tight)
+            })
+            .unwrap();
+            for (a, b) in refit.x.iter().zip(&whole.x) {
+                assert!(
+                    (a - b).abs() < 1e-6 * (1.0 + b.abs()),
+                    "{:?} {:?}",
+                    refit.x,
+                    whole.x
+                );
+            }
+            let norms = block_norms(p, &ls.x, n);
+            let found: Vec<usize> = find_outliers(p, &ls.x, n, &norms, Loss::LeastSquares)
+                .iter()
+                .map(|o| o.block)
+                .collect();
+            let mut sorted = found.clone();
+            sorted.sort();
+            assert_eq!(sorted, expected);
+        }
     }
 
     #[test]
