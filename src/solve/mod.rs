@@ -19,6 +19,7 @@ pub mod identifiability;
 pub mod linear;
 pub mod lm;
 pub mod metaheuristic;
+mod narrow;
 mod normal;
 pub mod pso;
 pub mod robust;
@@ -94,65 +95,31 @@ pub fn normal_equations(problem: &dyn Problem, x: &[f64]) -> Normal {
         if let Some(ne) = normal::normal_equations(problem, x, threads()) {
             return ne;
         }
+        return normal_equations_by_blocks(problem, x);
     }
-    normal_equations_by_blocks(problem, x)
+    // Narrow problems: each chunk in register tiles ([`narrow`]), the reference's bytes; a chunk
+    // with a value that is not finite by the reference itself.
+    sum_chunks(
+        problem.dim(),
+        map_chunks(problem.blocks(), |range| {
+            narrow::chunk(problem, x, range.clone())
+                .unwrap_or_else(|| reference_chunk(problem, x, range))
+        }),
+    )
 }
 
 /// [`normal_equations`] block by block, each chunk on one core: the reference the wide path
-/// ([`normal`]) reproduces to the bit, and the path of narrow problems and of blocks with values
-/// that are not finite.
+/// ([`normal`]) and the narrow one ([`narrow`]) reproduce to the bit, and the path of chunks with
+/// values that are not finite.
 fn normal_equations_by_blocks(problem: &dyn Problem, x: &[f64]) -> Normal {
-    let n = problem.dim();
-    let parts: Vec<Normal> = map_chunks(problem.blocks(), |range| {
-        // Upper triangle accumulated in a flat buffer, mirrored at the end.
-        let mut jtj = vec![0.0; n * n];
-        let mut jtr = vec![0.0; n];
-        let mut ssr = 0.0;
-        let mut rows = 0;
-        // The non-zero columns of a row of a sparse block.
-        let mut nz: Vec<usize> = Vec::with_capacity(n);
-        problem.eval(x, range, true, &mut |_, r, jac| {
-            // A sparse block (error-model maps: a spline has four non-zero basis functions per
-            // joint and row) runs over its non-zero columns only; a dense one takes the blocked
-            // rank updates. Either way every sum adds the same non-zero products in the same
-            // row order, so the result is the dense one to the bit.
-            if jac.iter().filter(|v| **v != 0.0).count() * 2 < jac.len() {
-                if !accumulate_sparse(&mut jtj, &mut jtr, n, r, jac, &mut nz) {
-                    for (k, &rk) in r.iter().enumerate() {
-                        let row = &jac[k * n..(k + 1) * n];
-                        nz.clear();
-                        nz.extend((0..n).filter(|&a| row[a] != 0.0));
-                        for (i, &a) in nz.iter().enumerate() {
-                            let ja = row[a];
-                            jtr[a] += ja * rk;
-                            let dst = &mut jtj[a * n..(a + 1) * n];
-                            for &b in &nz[i..] {
-                                dst[b] += ja * row[b];
-                            }
-                        }
-                    }
-                }
-            } else {
-                accumulate(&mut jtj, &mut jtr, n, r, jac);
-            }
-            for &rk in r {
-                ssr += rk * rk;
-            }
-            rows += r.len();
-        });
-        let mut m = DMatrix::from_row_slice(n, n, &jtj);
-        for a in 0..n {
-            for b in 0..a {
-                m[(a, b)] = m[(b, a)];
-            }
-        }
-        Normal {
-            jtj: m,
-            jtr: DVector::from_vec(jtr),
-            ssr,
-            rows,
-        }
-    });
+    sum_chunks(
+        problem.dim(),
+        map_chunks(problem.blocks(), |range| reference_chunk(problem, x, range)),
+    )
+}
+
+/// The sum of the chunks' normal equations, in chunk order.
+fn sum_chunks(n: usize, parts: Vec<Normal>) -> Normal {
     let mut total = Normal {
         jtj: DMatrix::zeros(n, n),
         jtr: DVector::zeros(n),
@@ -166,6 +133,59 @@ fn normal_equations_by_blocks(problem: &dyn Problem, x: &[f64]) -> Normal {
         total.rows += p.rows;
     }
     total
+}
+
+/// The normal equations of the blocks `range`, block by block (the reference of every path).
+fn reference_chunk(problem: &dyn Problem, x: &[f64], range: Range<usize>) -> Normal {
+    let n = problem.dim();
+    // Upper triangle accumulated in a flat buffer, mirrored at the end.
+    let mut jtj = vec![0.0; n * n];
+    let mut jtr = vec![0.0; n];
+    let mut ssr = 0.0;
+    let mut rows = 0;
+    // The non-zero columns of a row of a sparse block.
+    let mut nz: Vec<usize> = Vec::with_capacity(n);
+    problem.eval(x, range, true, &mut |_, r, jac| {
+        // A sparse block (error-model maps: a spline has four non-zero basis functions per
+        // joint and row) runs over its non-zero columns only; a dense one takes the blocked
+        // rank updates. Either way every sum adds the same non-zero products in the same
+        // row order, so the result is the dense one to the bit.
+        if jac.iter().filter(|v| **v != 0.0).count() * 2 < jac.len() {
+            if !accumulate_sparse(&mut jtj, &mut jtr, n, r, jac, &mut nz) {
+                for (k, &rk) in r.iter().enumerate() {
+                    let row = &jac[k * n..(k + 1) * n];
+                    nz.clear();
+                    nz.extend((0..n).filter(|&a| row[a] != 0.0));
+                    for (i, &a) in nz.iter().enumerate() {
+                        let ja = row[a];
+                        jtr[a] += ja * rk;
+                        let dst = &mut jtj[a * n..(a + 1) * n];
+                        for &b in &nz[i..] {
+                            dst[b] += ja * row[b];
+                        }
+                    }
+                }
+            }
+        } else {
+            accumulate(&mut jtj, &mut jtr, n, r, jac);
+        }
+        for &rk in r {
+            ssr += rk * rk;
+        }
+        rows += r.len();
+    });
+    let mut m = DMatrix::from_row_slice(n, n, &jtj);
+    for a in 0..n {
+        for b in 0..a {
+            m[(a, b)] = m[(b, a)];
+        }
+    }
+    Normal {
+        jtj: m,
+        jtr: DVector::from_vec(jtr),
+        ssr,
+        rows,
+    }
 }
 
 /// Add one block's rows to the upper triangle of `J^T J` (row-major, `n x n`) and to `J^T r`.
