@@ -8,9 +8,18 @@
 //! [`crate::kinematics::ik::solve`] (which is Zhong and Lewis's iterative inverse-Jacobian joint
 //! compensation, Section 4 of their paper) on a folded chain, with its work space kept between
 //! calls, so that a stream of targets costs no allocation per target.
+//!
+//! A solve that starts where an earlier solve on the same chain ended (a tracked row starts from
+//! the previous row's answer, the closing loop of pose redefinition from the controller's joints
+//! for the desired pose) takes that solve's last forward kinematics and Jacobian from a memo
+//! instead of computing them again: the same numbers to the bit, one evaluation less.
 
 use crate::kinematics::{rotation_vector, Chain, Frame, Op};
 use nalgebra::Vector3;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Source of [`Folded::id`]: every folded chain built gets a number of its own.
+static NEXT_ID: AtomicU64 = AtomicU64::new(1);
 
 /// One joint of a folded chain: its elementary transform, the constant value its variable adds
 /// to, and the constant frame from after it to the next joint (or to the tool point).
@@ -22,10 +31,20 @@ struct JointStep {
 }
 
 /// A chain with its constant runs multiplied out: `head * J1(q1) * after1 * ... * Jn(qn) * aftern`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct Folded {
     head: Frame,
     steps: Vec<JointStep>,
+    /// Which chain this is, for [`IkSolver`]'s memo: unique per [`Folded::new`], kept by clones
+    /// (which hold the same frames; a folded chain is never changed once built).
+    id: u64,
+}
+
+impl PartialEq for Folded {
+    /// The same frames (the memo's number is not part of the chain).
+    fn eq(&self, other: &Folded) -> bool {
+        self.head == other.head && self.steps == other.steps
+    }
 }
 
 impl Folded {
@@ -55,7 +74,11 @@ impl Folded {
         if steps.len() != chain.joints {
             return None;
         }
-        Some(Folded { head, steps })
+        Some(Folded {
+            head,
+            steps,
+            id: NEXT_ID.fetch_add(1, Ordering::Relaxed),
+        })
     }
 
     /// Number of joints.
@@ -152,6 +175,8 @@ pub struct IkSolver {
     n: usize,
     lin: Vec<Vector3<f64>>,
     ang: Vec<Vector3<f64>>,
+    /// The angular columns times the orientation weight, once per iteration.
+    wang: Vec<Vector3<f64>>,
     jtj: Vec<f64>,
     a: Vec<f64>,
     g: Vec<f64>,
@@ -159,6 +184,39 @@ pub struct IkSolver {
     trial: Vec<f64>,
     tlin: Vec<Vector3<f64>>,
     tang: Vec<Vector3<f64>>,
+    /// Where the last solves on the last two chains ended ([`Memo`]).
+    memo: [Memo; 2],
+    /// Which of `memo` was written last.
+    recent: usize,
+}
+
+/// The forward kinematics and Jacobian [`IkSolver::solve`] ended with on one chain: a solve on
+/// that chain starting at exactly these joints (bit for bit) takes them instead of computing
+/// them again. The values are [`Folded::fk_jacobian`]'s at `q`, so nothing changes but the time.
+#[derive(Debug, Clone)]
+struct Memo {
+    /// [`Folded::id`] of the chain; 0 for none.
+    chain: u64,
+    q: Vec<u64>,
+    f: Frame,
+    lin: Vec<Vector3<f64>>,
+    ang: Vec<Vector3<f64>>,
+}
+
+impl Memo {
+    fn new(n: usize) -> Memo {
+        Memo {
+            chain: 0,
+            q: vec![0; n],
+            f: Frame::identity(),
+            lin: vec![Vector3::zeros(); n],
+            ang: vec![Vector3::zeros(); n],
+        }
+    }
+
+    fn holds(&self, chain: u64, q: &[f64]) -> bool {
+        self.chain == chain && self.q.iter().zip(q).all(|(a, b)| *a == b.to_bits())
+    }
 }
 
 /// Pose error `target - f`: position difference and world rotation vector.
@@ -177,6 +235,7 @@ impl IkSolver {
             n,
             lin: vec![Vector3::zeros(); n],
             ang: vec![Vector3::zeros(); n],
+            wang: vec![Vector3::zeros(); n],
             jtj: vec![0.0; n * n],
             a: vec![0.0; n * n],
             g: vec![0.0; n],
@@ -184,7 +243,40 @@ impl IkSolver {
             trial: vec![0.0; n],
             tlin: vec![Vector3::zeros(); n],
             tang: vec![Vector3::zeros(); n],
+            memo: [Memo::new(n), Memo::new(n)],
+            recent: 0,
         }
+    }
+
+    /// `chain.fk_jacobian(q)` into `lin` and `ang`, from the memo when a solve on `chain` ended
+    /// at exactly `q`.
+    fn start_at(&mut self, chain: &Folded, q: &[f64]) -> Frame {
+        for m in &self.memo {
+            if m.holds(chain.id, q) {
+                self.lin.copy_from_slice(&m.lin);
+                self.ang.copy_from_slice(&m.ang);
+                return m.f;
+            }
+        }
+        chain.fk_jacobian(q, &mut self.lin, &mut self.ang)
+    }
+
+    /// Remember that a solve on `chain` ended at `q` with `f`, `lin` and `ang`: in the slot of
+    /// the same chain, else in the one written less recently.
+    fn remember(&mut self, chain: &Folded, q: &[f64], f: &Frame) {
+        let slot = match self.memo.iter().position(|m| m.chain == chain.id) {
+            Some(k) => k,
+            None => 1 - self.recent,
+        };
+        self.recent = slot;
+        let m = &mut self.memo[slot];
+        m.chain = chain.id;
+        for (a, b) in m.q.iter_mut().zip(q) {
+            *a = b.to_bits();
+        }
+        m.f = *f;
+        m.lin.copy_from_slice(&self.lin);
+        m.ang.copy_from_slice(&self.ang);
     }
 
     /// Move `q` (mm, rad; the start on entry) towards `chain.fk(q) = target` (position and
@@ -227,7 +319,7 @@ impl IkSolver {
         debug_assert_eq!(chain.joints(), n);
         debug_assert_eq!(q.len(), n);
         let w = s.weight;
-        let mut f = chain.fk_jacobian(q, &mut self.lin, &mut self.ang);
+        let mut f = self.start_at(chain, q);
         let (mut dp, mut dr) = pose_error(&f, target);
         let cost =
             |dp: &Vector3<f64>, dr: &Vector3<f64>| dp.norm_squared() + w * w * dr.norm_squared();
@@ -240,11 +332,15 @@ impl IkSolver {
         'outer: while it < s.max_iterations && !done(&dp, &dr) {
             it += 1;
             // Normal equations of the weighted 6 x n system.
+            for (wa, a) in self.wang.iter_mut().zip(&self.ang) {
+                *wa = a * w;
+            }
+            let wdr = dr * w;
             for i in 0..n {
-                let (li, ai) = (self.lin[i], self.ang[i] * w);
-                self.g[i] = li.dot(&dp) + ai.dot(&(dr * w));
+                let (li, ai) = (self.lin[i], self.wang[i]);
+                self.g[i] = li.dot(&dp) + ai.dot(&wdr);
                 for k in i..n {
-                    let v = li.dot(&self.lin[k]) + ai.dot(&(self.ang[k] * w));
+                    let v = li.dot(&self.lin[k]) + ai.dot(&self.wang[k]);
                     self.jtj[i * n + k] = v;
                     self.jtj[k * n + i] = v;
                 }
@@ -284,7 +380,7 @@ impl IkSolver {
                 }
             }
         }
-        let _ = f;
+        self.remember(chain, q, &f);
         Reached {
             position: dp.norm(),
             rotation: dr.norm(),
@@ -464,11 +560,21 @@ impl IkSolver {
 
 /// Solve `a x = b` for a symmetric positive definite `n x n` matrix `a` (row-major, destroyed)
 /// by [`crate::solve::cholesky`]. Returns false when `a` is not numerically positive definite.
+/// Six joints, the usual arm, get a copy of the factorisation specialised to `n = 6` (the same
+/// operations in the same order, so the same bits, without the loop bounds).
 fn cholesky_solve(a: &mut [f64], b: &[f64], x: &mut [f64], n: usize) -> bool {
-    if !crate::solve::cholesky::factor(a, n) {
+    use crate::solve::cholesky::{factor, solve_factored};
+    if n == 6 {
+        if !factor(a, 6) {
+            return false;
+        }
+        solve_factored(a, b, x, 6);
+        return true;
+    }
+    if !factor(a, n) {
         return false;
     }
-    crate::solve::cholesky::solve_factored(a, b, x, n);
+    solve_factored(a, b, x, n);
     true
 }
 
