@@ -834,10 +834,12 @@ fn write_outcome(a: &IdentifyArgs, outcome: pipeline::Identified) -> Result<()> 
             }
         )));
     }
-    let mut out = Output::create(OutputTarget::from_option(a.output.as_deref()))?;
-    out.write_str(&outcome.calibrated.to_toml_string())?;
+    // The report is committed first, so that its sync (on a thread of its own) runs while the
+    // calibrated robot is formatted and written; both are renamed together at the run's end.
     if let Some(o) = report_out {
         o.commit()?;
     }
+    let mut out = Output::create(OutputTarget::from_option(a.output.as_deref()))?;
+    out.write_str(&outcome.calibrated.to_toml_string())?;
     out.commit()
 }

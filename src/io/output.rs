@@ -3,8 +3,10 @@
 //! A file output is written to a short hidden temporary beside it (`.kincal-PID-N.tmp`, so that
 //! a legal 255-byte name still works) and moved into place on [`Output::commit`]. Inside a
 //! [`Staging`] (the command line opens one per run) a commit only *stages* the output: it is
-//! written fully and synced to disk, and every staged output is moved into place together by
-//! [`Staging::commit`] at the end of the run; a run that fails, or is interrupted by SIGINT or
+//! written fully, its sync to disk is started on a thread of its own (so the syncs of a run's
+//! outputs overlap each other and the rest of the run), and every staged output is moved into
+//! place together by [`Staging::commit`] at the end of the run, once every sync has finished;
+//! a run that fails, or is interrupted by SIGINT or
 //! SIGTERM, leaves none of its outputs and none of its temporaries. A device or pipe target
 //! (`/dev/null`, a FIFO) gets its bytes at the commit instead of being replaced by a file.
 //! [`check_distinct`] refuses, before a run starts, two outputs on one file or an output onto
@@ -38,10 +40,50 @@ impl OutputTarget {
 
 /// One output waiting for [`Staging::commit`].
 enum Staged {
-    /// A complete, synced temporary and the path it is renamed to.
-    Rename { tmp: PathBuf, dest: PathBuf },
+    /// A complete temporary, its sync to disk (under way or done), and the path it is renamed
+    /// to.
+    Rename {
+        tmp: PathBuf,
+        dest: PathBuf,
+        sync: Syncing,
+    },
     /// The bytes for a device or pipe.
     Device { dest: PathBuf, bytes: Vec<u8> },
+}
+
+/// The sync to disk of a staged temporary: on a thread of its own, or done (when no thread
+/// could be started, or it failed while writing).
+enum Syncing {
+    Running(std::thread::JoinHandle<std::io::Result<()>>),
+    Done(std::io::Result<()>),
+}
+
+impl Syncing {
+    /// Start syncing `f` (`fsync`, then close) on a thread; if no thread can be started, sync
+    /// here.
+    fn start(f: std::fs::File) -> Syncing {
+        // The file is shared with the thread so that it is still here to sync in place when
+        // the thread cannot be spawned.
+        let f = std::sync::Arc::new(f);
+        let g = std::sync::Arc::clone(&f);
+        match std::thread::Builder::new()
+            .name("kincal-sync".into())
+            .spawn(move || g.sync_all())
+        {
+            Ok(h) => Syncing::Running(h),
+            Err(_) => Syncing::Done(f.sync_all()),
+        }
+    }
+
+    /// Wait for the sync to finish.
+    fn wait(self) -> std::io::Result<()> {
+        match self {
+            Syncing::Done(r) => r,
+            Syncing::Running(h) => h
+                .join()
+                .unwrap_or_else(|_| Err(std::io::Error::other("the sync thread panicked"))),
+        }
+    }
 }
 
 /// The process-wide record of the temporaries on disk (removed on SIGINT/SIGTERM) and, while a
@@ -145,15 +187,39 @@ impl Drop for Staging {
 
 /// Move the outputs staged so far into place, keeping the staging open (a run that ends in an
 /// error but must still write, e.g. identify's report of a fit that did not converge, calls
-/// this before returning the error). Devices and pipes are written first, then every temporary
-/// is renamed; if a device write fails, no file is renamed and every temporary is removed.
+/// this before returning the error). First every temporary's sync is waited for, then devices
+/// and pipes are written, then every temporary is renamed; if a sync or a device write fails,
+/// nothing more is written, no file is renamed and every temporary is removed.
+///
+/// Durability: each temporary is complete on disk (its `fsync` returned) before any output is
+/// renamed over an existing file, so a crash at any moment leaves each output either its old
+/// file or the new one whole, never a truncated or half-written one (the order of write, fsync,
+/// rename that POSIX `rename` and `fsync` allow one to rely on; the syncs, on threads of their
+/// own since [`Output::commit`], overlap one another and what the run still computes, and a
+/// journalling file system such as ext4 commits concurrent ones together).
 pub fn commit_staged() -> Result<()> {
     let mut reg = registry();
-    let Some(staged) = reg.staged.as_mut().map(std::mem::take) else {
+    let Some(mut staged) = reg.staged.as_mut().map(std::mem::take) else {
         return Ok(());
     };
     let mut failure = None;
+    // The lock is held while waiting: a SIGINT meanwhile removes the temporaries only after
+    // the syncs (bounded) finish, and then nothing is renamed.
+    for (name, s) in &mut staged {
+        if let Staged::Rename { sync, .. } = s {
+            let r = std::mem::replace(sync, Syncing::Done(Ok(()))).wait();
+            if let Err(e) = r {
+                failure.get_or_insert(Error::Io {
+                    path: name.clone(),
+                    source: e,
+                });
+            }
+        }
+    }
     for (name, s) in &staged {
+        if failure.is_some() {
+            break;
+        }
         if let Staged::Device { dest, bytes } = s {
             let res = std::fs::OpenOptions::new()
                 .write(true)
@@ -169,7 +235,7 @@ pub fn commit_staged() -> Result<()> {
         }
     }
     for (name, s) in staged {
-        let Staged::Rename { tmp, dest } = s else {
+        let Staged::Rename { tmp, dest, .. } = s else {
             continue;
         };
         let renamed = match failure {
@@ -354,19 +420,28 @@ impl Output {
                     .map_err(io)
             }
             Sink::File { writer, tmp, dest } => {
-                let synced = writer
-                    .into_inner()
-                    .map_err(|e| e.into_error())
-                    .and_then(|f| f.sync_all());
-                if let Err(e) = synced {
+                let written = writer.into_inner().map_err(|e| e.into_error());
+                let f = match written {
+                    Ok(f) => f,
+                    Err(e) => {
+                        discard(&tmp);
+                        return Err(io(e));
+                    }
+                };
+                let mut reg = registry();
+                if let Some(staged) = reg.staged.as_mut() {
+                    // Synced on a thread while the run goes on; waited for, before any rename,
+                    // by the staging's commit.
+                    let sync = Syncing::start(f);
+                    staged.push((name.clone(), Staged::Rename { tmp, dest, sync }));
+                    return Ok(());
+                }
+                drop(reg);
+                if let Err(e) = f.sync_all() {
                     discard(&tmp);
                     return Err(io(e));
                 }
                 let mut reg = registry();
-                if let Some(staged) = reg.staged.as_mut() {
-                    staged.push((name.clone(), Staged::Rename { tmp, dest }));
-                    return Ok(());
-                }
                 let renamed = std::fs::rename(&tmp, &dest);
                 if renamed.is_err() {
                     let _ = std::fs::remove_file(&tmp);
