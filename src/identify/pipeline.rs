@@ -515,7 +515,19 @@ pub(crate) fn fit(
         None => (chain0.perturbed(&identified.elements(), &solution.x), None),
     };
     let norms_start = robust::block_norms(problem.as_ref(), &x0, train.len());
-    let norms = robust::block_norms(problem.as_ref(), &solution.x, train.len());
+    // A plain least-squares LM answer's normal equations are at its x and kept the residual
+    // norms of the same evaluation (the same bytes): no second pass over the data.
+    let norms = match &solution.normal.norms {
+        Some(v)
+            if cfg.solver == SolverKind::Lm
+                && robust_fit.is_none()
+                && model.is_none()
+                && v.len() >= train.len() =>
+        {
+            v[..train.len()].to_vec()
+        }
+        _ => robust::block_norms(problem.as_ref(), &solution.x, train.len()),
+    };
     let outliers = robust::find_outliers(
         problem.as_ref(),
         &solution.x,

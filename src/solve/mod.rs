@@ -81,6 +81,10 @@ pub struct Normal {
     pub ssr: f64,
     /// Number of residual rows.
     pub rows: usize,
+    /// The residual norm of every block, in block order (`sqrt` of the block's sum of squares,
+    /// the numbers of [`robust::block_norms`] at the same point), when the path that summed
+    /// these equations kept them: narrow problems do ([`normal_equations`]), wide ones do not.
+    pub norms: Option<Vec<f64>>,
 }
 
 /// The parallel helpers live below every module ([`crate::parallel`]); re-exported here for the
@@ -125,12 +129,20 @@ fn sum_chunks(n: usize, parts: Vec<Normal>) -> Normal {
         jtr: DVector::zeros(n),
         ssr: 0.0,
         rows: 0,
+        norms: Some(Vec::new()),
     };
     for p in parts {
         total.jtj += p.jtj;
         total.jtr += p.jtr;
         total.ssr += p.ssr;
         total.rows += p.rows;
+        total.norms = match (total.norms, p.norms) {
+            (Some(mut all), Some(part)) => {
+                all.extend(part);
+                Some(all)
+            }
+            _ => None,
+        };
     }
     total
 }
@@ -138,6 +150,7 @@ fn sum_chunks(n: usize, parts: Vec<Normal>) -> Normal {
 /// The normal equations of the blocks `range`, block by block (the reference of every path).
 fn reference_chunk(problem: &dyn Problem, x: &[f64], range: Range<usize>) -> Normal {
     let n = problem.dim();
+    let mut norms = BlockNorms::new(range.clone());
     // Upper triangle accumulated in a flat buffer, mirrored at the end.
     let mut jtj = vec![0.0; n * n];
     let mut jtr = vec![0.0; n];
@@ -145,7 +158,8 @@ fn reference_chunk(problem: &dyn Problem, x: &[f64], range: Range<usize>) -> Nor
     let mut rows = 0;
     // The non-zero columns of a row of a sparse block.
     let mut nz: Vec<usize> = Vec::with_capacity(n);
-    problem.eval(x, range, true, &mut |_, r, jac| {
+    problem.eval(x, range, true, &mut |b, r, jac| {
+        norms.set(b, r);
         // A sparse block (error-model maps: a spline has four non-zero basis functions per
         // joint and row) runs over its non-zero columns only; a dense one takes the blocked
         // rank updates. Either way every sum adds the same non-zero products in the same
@@ -185,6 +199,7 @@ fn reference_chunk(problem: &dyn Problem, x: &[f64], range: Range<usize>) -> Nor
         jtr: DVector::from_vec(jtr),
         ssr,
         rows,
+        norms: norms.finish(),
     }
 }
 
@@ -393,6 +408,38 @@ fn accumulate_runs(
     }
 }
 
+/// The residual norms of the blocks of one chunk, as the sink sees them.
+pub(crate) struct BlockNorms {
+    range: Range<usize>,
+    norms: Vec<f64>,
+    seen: usize,
+}
+
+impl BlockNorms {
+    pub(crate) fn new(range: Range<usize>) -> BlockNorms {
+        BlockNorms {
+            norms: vec![0.0; range.len()],
+            range,
+            seen: 0,
+        }
+    }
+    /// Block `b`'s residuals `r`: its norm as [`robust::block_norms`] computes it.
+    #[inline]
+    pub(crate) fn set(&mut self, b: usize, r: &[f64]) {
+        if let Some(v) = b
+            .checked_sub(self.range.start)
+            .and_then(|k| self.norms.get_mut(k))
+        {
+            *v = r.iter().map(|a| a * a).sum::<f64>().sqrt();
+            self.seen += 1;
+        }
+    }
+    /// The norms, if every block of the range was seen once.
+    pub(crate) fn finish(self) -> Option<Vec<f64>> {
+        (self.seen == self.norms.len()).then_some(self.norms)
+    }
+}
+
 /// Sum of squared residuals at `x` (no Jacobian), on all cores; the same on every machine
 /// ([`map_chunks`]).
 pub fn sum_of_squares(problem: &dyn Problem, x: &[f64]) -> f64 {
@@ -566,6 +613,36 @@ mod tests {
         assert!(!accumulate_sparse(
             &mut jtj, &mut jtr, n, &[1.0; 3], &jac, &mut nz
         ));
+    }
+
+    #[test]
+    fn the_median_by_selection_is_the_sorted_middle() {
+        // Odd and even lengths, repeats, both zeros: the value of a full sort, to the bit.
+        let sorted_median = |v: &[f64]| {
+            let mut s = v.to_vec();
+            s.sort_by(f64::total_cmp);
+            let m = s.len() / 2;
+            if s.len() % 2 == 1 {
+                s[m]
+            } else {
+                0.5 * (s[m - 1] + s[m])
+            }
+        };
+        for len in 1..40usize {
+            let v: Vec<f64> = (0..len)
+                .map(|i| match (i * 7919) % 11 {
+                    0 => 0.0,
+                    1 => -0.0,
+                    k => ((i * 31) % 17) as f64 * 0.125 - k as f64,
+                })
+                .collect();
+            assert_eq!(
+                robust::median(&v).to_bits(),
+                sorted_median(&v).to_bits(),
+                "{v:?}"
+            );
+        }
+        assert_eq!(robust::median(&[]), 0.0);
     }
 
     #[test]

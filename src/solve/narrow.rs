@@ -14,7 +14,7 @@
 //! round-to-nearest). `J^T r` and the sum of squares likewise. A chunk holding a value that is not
 //! finite (where `0 x inf` would not be zero) is left to the reference (`None`).
 
-use super::{BlockSink, Normal, Problem};
+use super::{BlockNorms, BlockSink, Normal, Problem};
 use nalgebra::{DMatrix, DVector};
 use std::ops::Range;
 
@@ -44,10 +44,12 @@ struct Chunk {
     tiles: Vec<(usize, usize)>,
     /// Whether every value so far is finite.
     finite: bool,
+    /// The blocks' residual norms.
+    norms: BlockNorms,
 }
 
 impl Chunk {
-    fn new(n: usize) -> Chunk {
+    fn new(n: usize, range: Range<usize>) -> Chunk {
         let p = n.div_ceil(TB) * TB;
         let mut tiles = Vec::new();
         for a0 in (0..p).step_by(TA) {
@@ -68,14 +70,16 @@ impl Chunk {
             d: Vec::with_capacity(BATCH_ROWS * p),
             tiles,
             finite: true,
+            norms: BlockNorms::new(range),
         }
     }
 
-    /// Add one block: residuals `r`, row-major Jacobian `jac` (`r.len() x n`).
-    fn push(&mut self, r: &[f64], jac: &[f64]) {
+    /// Add block `b`: residuals `r`, row-major Jacobian `jac` (`r.len() x n`).
+    fn push(&mut self, b: usize, r: &[f64], jac: &[f64]) {
         if !self.finite {
             return;
         }
+        self.norms.set(b, r);
         let (n, p) = (self.n, self.p);
         if self.r.len() + r.len() > BATCH_ROWS {
             self.flush();
@@ -130,6 +134,7 @@ impl Chunk {
             jtr: DVector::from_row_slice(&self.jtr[..n]),
             ssr: self.ssr,
             rows: self.rows,
+            norms: self.norms.finish(),
         })
     }
 }
@@ -186,8 +191,8 @@ pub(crate) fn chunk(problem: &dyn Problem, x: &[f64], range: Range<usize>) -> Op
     if problem.dim() == 0 {
         return None;
     }
-    let mut c = Chunk::new(problem.dim());
-    let sink: &mut BlockSink = &mut |_, r, jac| c.push(r, jac);
+    let mut c = Chunk::new(problem.dim(), range.clone());
+    let sink: &mut BlockSink = &mut |b, r, jac| c.push(b, r, jac);
     problem.eval(x, range, true, sink);
     c.finish()
 }
@@ -299,6 +304,20 @@ mod tests {
             assert!(ne.ssr.is_finite());
             assert_eq!(ne.jtj.iter().all(|v| v.is_finite()), bad.is_none());
         }
+        // The residual norms kept are block_norms' at the same point, to the bit.
+        let p = Mixed {
+            n: 9,
+            blocks: 4500,
+            bad: None,
+        };
+        let x = vec![0.75; 9];
+        let kept = normal_equations(&p, &x)
+            .norms
+            .expect("narrow keeps the norms");
+        let norms = super::super::robust::block_norms(&p, &x, 4500);
+        let bits1 = |v: &[f64]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits1(&kept), bits1(&norms));
+        assert!(norms.iter().filter(|v| **v > 0.0).count() > 4000);
         let bad = Mixed {
             n: 25,
             blocks: 50,

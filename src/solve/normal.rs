@@ -487,6 +487,7 @@ pub(crate) fn normal_equations(problem: &dyn Problem, x: &[f64], workers: usize)
         jtr: DVector::zeros(n),
         ssr: 0.0,
         rows: 0,
+        norms: None,
     };
     // Dense x dense: tile t belongs to worker t % workers.
     let mut owner = vec![0usize; p * p];

@@ -198,13 +198,16 @@ pub fn median(v: &[f64]) -> f64 {
     if v.is_empty() {
         return 0.0;
     }
+    // The middle of the sorted values by selection (the same values as a full sort: equal
+    // under `total_cmp` is equal to the bit).
     let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
     let m = s.len() / 2;
-    if s.len() % 2 == 1 {
-        s[m]
+    let (below, &mut mid, _) = s.select_nth_unstable_by(m, f64::total_cmp);
+    if v.len() % 2 == 1 {
+        mid
     } else {
-        0.5 * (s[m - 1] + s[m])
+        let prev = below.iter().copied().max_by(f64::total_cmp).unwrap_or(mid);
+        0.5 * (prev + mid)
     }
 }
 
