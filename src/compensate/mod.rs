@@ -137,6 +137,16 @@ const TILT_PASSES: usize = 20;
 /// Number of deterministic starts of the first-row search.
 const MULTI_STARTS: usize = 64;
 
+/// Joint motion (rad, or [`JUMP_LENGTH`] mm per rad for a prismatic joint) within which the
+/// exact pose redefinition of an arm of at most six joints takes the calibrated solve straight
+/// from the row's start, without the nominal solve for the desired pose (see
+/// [`Compensator::near_solve`]).
+const NEAR: f64 = 0.1;
+
+/// Most iterations of [`Compensator::near_solve`]'s solve; one that needs more is done the long
+/// way.
+const NEAR_ITERATIONS: usize = 10;
+
 /// Reached: the position within [`REACHED_POSITION`], and the orientation within
 /// [`REACHED_ROTATION`] or, for an arm of fewer than six joints, as near as the arm allows.
 fn reached(r: &Reached) -> bool {
@@ -176,6 +186,9 @@ pub struct Compensator {
     outside: std::collections::BTreeMap<usize, (usize, usize, [f64; 2])>,
     /// The payload of the current target ([`Compensator::set_payload`]).
     payload: Option<crate::model::compliance::Payload>,
+    /// Whether the exact pose redefinition may take [`Compensator::near_solve`] (always, but
+    /// for the tests that compare it with the long way).
+    near_solves: bool,
 }
 
 /// Whether joints `q` are within `limits`, after moving revolute joints by whole turns into
@@ -269,6 +282,7 @@ impl Compensator {
             rows: 0,
             outside: std::collections::BTreeMap::new(),
             payload: None,
+            near_solves: true,
         }
     }
 
@@ -315,7 +329,13 @@ impl Compensator {
     /// remaining error, replaced by where the commands really arrive, and whether the inverse
     /// converged.
     fn solve_with_model(&mut self, target: &Frame, q: &mut [f64]) -> (Reached, bool) {
-        let mut r = self.track(false, target, q);
+        let r = self.track(false, target, q);
+        self.apply_model(r, target, q)
+    }
+
+    /// The error-model part of [`Compensator::solve_with_model`], after the calibrated chain's
+    /// solve `r` left the effective joints in `q`.
+    fn apply_model(&mut self, mut r: Reached, target: &Frame, q: &mut [f64]) -> (Reached, bool) {
         let Some(m) = self.model.take() else {
             return (r, true);
         };
@@ -352,6 +372,49 @@ impl Compensator {
         r.position = arrived.position;
         r.rotation = arrived.rotation;
         (r, converged)
+    }
+
+    /// Largest joint motion between `a` and `b`, a prismatic joint counted in units of
+    /// [`JUMP_LENGTH`].
+    fn motion(&self, a: &[f64], b: &[f64]) -> f64 {
+        a.iter()
+            .zip(b)
+            .zip(&self.revolute)
+            .map(|((a, b), rev)| (a - b).abs() / if *rev { 1.0 } else { JUMP_LENGTH })
+            .fold(0.0, f64::max)
+    }
+
+    /// The exact pose redefinition's calibrated solve straight from the row's start in `q`, for
+    /// an arm of at most six joints, when that is what the long way (the nominal solve for the
+    /// desired pose, then the calibrated solve from its answer) finds too: the direct solve must
+    /// reach the target within [`NEAR_ITERATIONS`], move no joint by more than [`NEAR`] and end
+    /// within the joint limits. The nominal and the calibrated model differ by calibration errors
+    /// (millimetres, milliradians), so from a start this near both solves stay in the start's
+    /// configuration and the calibrated answer is the same solution; the nominal solve only
+    /// served to start the calibrated one (`--method joint` tracks the same way). Returns the
+    /// solve's result as [`Compensator::solve_with_model`] gives it (its solve then is this one:
+    /// no fallback of [`Compensator::track`] would have run), or `None` with `q` restored.
+    fn near_solve(&mut self, target: &Frame, q: &mut [f64]) -> Option<(Reached, bool)> {
+        self.qtmp.copy_from_slice(q);
+        let attempt = Settings {
+            max_iterations: NEAR_ITERATIONS,
+            ..self.settings
+        };
+        let r = self.solver.solve(&self.cal, target, q, &attempt);
+        // Ended before the cap: the iterates are those of the full solve.
+        let mut ok =
+            r.iterations < NEAR_ITERATIONS && reached(&r) && self.motion(q, &self.qtmp) <= NEAR;
+        if ok {
+            let mut probe = std::mem::take(&mut self.q0);
+            probe.copy_from_slice(q);
+            ok = self.wrap_into_limits(&mut probe);
+            self.q0 = probe;
+        }
+        if !ok {
+            q.copy_from_slice(&self.qtmp);
+            return None;
+        }
+        Some(self.apply_model(r, target, q))
     }
 
     /// Count a row's commands `q` against the fitted ranges of the error maps.
@@ -687,7 +750,16 @@ impl Compensator {
                 let mut qd = std::mem::take(&mut self.qd);
                 // The controller's joints for the desired pose.
                 self.start_for(start, &target_nom, &mut qd);
-                let rd = if program {
+                // The exact form on an arm of at most six joints: the calibrated solve straight
+                // from the start when it stays near ([`Compensator::near_solve`]).
+                let direct = form == Redefinition::Exact && q.len() <= 6 && self.near_solves;
+                let near = if direct && !program {
+                    q.copy_from_slice(&qd);
+                    self.near_solve(&target, &mut q)
+                } else {
+                    None
+                };
+                let rd = if program || near.is_some() {
                     Reached {
                         position: 0.0,
                         rotation: 0.0,
@@ -718,15 +790,28 @@ impl Compensator {
                         c
                     }
                     Redefinition::Exact => {
-                        q.copy_from_slice(&qd);
-                        let (r, converged) = if self.model.is_some() {
-                            self.solve_with_model(&target, &mut q)
-                        } else {
-                            (self.track(false, &target, &mut q), true)
+                        let (r, converged) = match near {
+                            Some(done) => done,
+                            None => {
+                                q.copy_from_slice(&qd);
+                                if self.model.is_some() {
+                                    self.solve_with_model(&target, &mut q)
+                                } else {
+                                    (self.track(false, &target, &mut q), true)
+                                }
+                            }
                         };
                         failed |= !reached(&r) || !converged;
                         if r.orientation_limited {
                             least_rotation = r.rotation;
+                        }
+                        if direct && self.motion(&q, &qd) <= NEAR {
+                            // P_c = FK_nominal(q*) and q* is near the joints the controller
+                            // starts from, so the controller's inverse kinematics of P_c returns
+                            // q*: the closing solve below starts there, where it confirms q* in
+                            // one evaluation (or, beyond the limits, looks for a solution within
+                            // them as every solve does).
+                            qd.copy_from_slice(&q);
                         }
                         self.nom.fk(&q)
                     }

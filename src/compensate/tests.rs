@@ -175,6 +175,94 @@ fn rows_without_joints_keep_the_configuration_along_a_path() {
     }
 }
 
+/// Exact pose redefinition with and without [`Compensator::near_solve`] (the calibrated solve
+/// straight from the start instead of from the nominal solve's answer) on `goals`: the same
+/// statuses and configurations, joints within 1e-9 rad and commands within 1e-6 mm; returns
+/// the joints of each row with the near solves.
+fn exact_both_ways(cal: &Robot, nom: &Robot, goals: &[(Frame, Option<Vec<f64>>)]) -> Vec<Vec<f64>> {
+    let method = Method::Pose(Redefinition::Exact);
+    let mut fast = Compensator::new(cal, nom, method, None);
+    let mut long = Compensator::new(cal, nom, method, None);
+    long.near_solves = false;
+    let mut joints = Vec::new();
+    for (k, (target, start)) in goals.iter().enumerate() {
+        let goal = Goal::Pose {
+            target: *target,
+            start: start.as_deref(),
+        };
+        let (a, b) = (fast.compensate(goal), long.compensate(goal));
+        assert_eq!(a.status, b.status, "row {k}");
+        for (x, y) in fast.joints().iter().zip(long.joints()) {
+            assert!(
+                (x - y).abs() < 1e-9,
+                "row {k}: {:?} vs {:?}",
+                fast.joints(),
+                long.joints()
+            );
+        }
+        assert!((a.command.p - b.command.p).norm() < 1e-6, "row {k}");
+        assert!((a.command.r - b.command.r).norm() < 1e-9, "row {k}");
+        assert!(a.residual <= REACHED_POSITION && a.residual_angle <= REACHED_ROTATION);
+        joints.push(fast.joints().to_vec());
+    }
+    joints
+}
+
+#[test]
+fn exact_pose_redefinition_straight_from_the_start_keeps_the_long_way_answer() {
+    let nominal = load("irb2000");
+    let truth = with_errors(&nominal, 14);
+    let tc = truth.chain();
+    // A smooth path without joints: every row but the first is solved straight from the row
+    // before, and its joints are the joint compensation's to the bit (the same solve).
+    let path: Vec<(Frame, Option<Vec<f64>>)> = (0..200)
+        .map(|i| {
+            let t = i as f64 / 199.0;
+            let q = [
+                -0.8 + 1.6 * t,
+                0.2 + 0.3 * (3.0 * t).sin(),
+                -0.3 + 0.4 * t,
+                0.5 * (2.0 * t).cos(),
+                0.6 + 0.2 * t,
+                -1.0 + 2.0 * t,
+            ];
+            (tc.fk(&q), None)
+        })
+        .collect();
+    let exact = exact_both_ways(&truth, &nominal, &path);
+    let mut joint = Compensator::new(&truth, &nominal, Method::Joint, None);
+    joint.compensate(Goal::Pose {
+        target: path[0].0,
+        start: Some(&exact[0]),
+    });
+    for (k, ((target, _), q)) in path.iter().zip(&exact).enumerate().skip(1) {
+        joint.compensate(Goal::Pose {
+            target: *target,
+            start: None,
+        });
+        assert_eq!(joint.joints(), &q[..], "row {k}");
+    }
+    // Far jumps between random targets (the long way's configuration choice), and rows with
+    // start joints a few degrees off, on three arms.
+    for (name, seed) in [("irb2000", 15), ("puma560", 16), ("ur5", 17)] {
+        let nominal = load(name);
+        let truth = with_errors(&nominal, seed);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let goals: Vec<(Frame, Option<Vec<f64>>)> = targets(&truth, 40, seed)
+            .into_iter()
+            .map(|(target, q)| {
+                let start = rng.gen_bool(0.5).then(|| {
+                    q.iter()
+                        .map(|v| v + rng.gen_range(-0.05..0.05))
+                        .collect::<Vec<f64>>()
+                });
+                (target, start)
+            })
+            .collect();
+        exact_both_ways(&truth, &nominal, &goals);
+    }
+}
+
 #[test]
 fn first_row_search_finds_the_solution_nearest_zero_and_far_rows_are_tracked() {
     let nominal = load("irb2000");
