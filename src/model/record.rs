@@ -134,21 +134,26 @@ impl Robot {
     /// Parse and validate robot TOML text, its `[model]` table included; `path` names it in
     /// messages.
     pub fn from_toml_str(text: &str, path: &str) -> Result<Robot> {
-        let mut robot = Robot::geometry_from_toml_str(text, path)?;
-        robot.model = read(&robot, text, path)?;
+        // Parsed once; the geometry and the [model] table each read their struct from it.
+        let doc = crate::robot::TomlDoc::parse(text)
+            .map_err(|e| crate::robot::toml_error(&e, text, path, ""))?;
+        let mut robot = Robot::geometry_from_doc(&doc, text, path)?;
+        robot.model = read(&robot, &doc, text, path)?;
         Ok(robot)
     }
 }
 
-/// Read and check the `[model]` table of robot file `text` for `robot` (already read without it).
-pub fn read(robot: &Robot, text: &str, path: &str) -> Result<Option<ModelRecord>> {
-    let raw: FileToml = toml::from_str(text).map_err(|e| {
-        let (l, c) = e.span().map_or((1, 1), |s| line_col(text, s.start));
-        Error::input(
-            Location::at(path, l, c.to_string()),
-            format!("[model]: {}", e.message().trim()),
-        )
-    })?;
+/// Read and check the `[model]` table of robot file `text` (parsed as `doc`) for `robot` (already
+/// read without it).
+pub fn read(
+    robot: &Robot,
+    doc: &crate::robot::TomlDoc,
+    text: &str,
+    path: &str,
+) -> Result<Option<ModelRecord>> {
+    let raw: FileToml = doc
+        .get()
+        .map_err(|e| crate::robot::toml_error(&e, text, path, "[model]: "))?;
     let reach = robot.reach();
     let mut masses = Vec::new();
     for (i, j) in raw.joint.iter().enumerate() {

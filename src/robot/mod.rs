@@ -188,9 +188,46 @@ fn implausible(what: &str, x: f64) -> String {
     format!("{what}: {x:e} is not a plausible value for a robot (every number must be within +-1e9 in the file's units); correct it")
 }
 
+/// A robot file's TOML text parsed once: each table's reader (the geometry, the
+/// `[calibration.nominal]` check, the `[model]` table in `model::record`) deserialises its own
+/// struct from a copy of the one parsed document instead of parsing the text again (the same
+/// values, spans and messages as `toml::from_str` on the text, which does exactly this parse
+/// and then deserialises).
+#[derive(Clone)]
+pub struct TomlDoc<'a> {
+    doc: toml_edit::ImDocument<&'a str>,
+}
+
+impl<'a> TomlDoc<'a> {
+    /// Parse `text`; a syntax error is returned with its span.
+    pub fn parse(text: &'a str) -> std::result::Result<Self, toml_edit::de::Error> {
+        Ok(TomlDoc {
+            doc: toml_edit::ImDocument::parse(text)?,
+        })
+    }
+
+    /// Deserialise `T` from the document (`Spanned` values keep their spans in the text).
+    pub fn get<T: serde::de::DeserializeOwned>(
+        &self,
+    ) -> std::result::Result<T, toml_edit::de::Error> {
+        T::deserialize(toml_edit::de::Deserializer::from(self.doc.clone()))
+    }
+}
+
 struct Ctx<'a> {
     path: &'a str,
     text: &'a str,
+    doc: &'a TomlDoc<'a>,
+}
+
+/// A TOML syntax or type error of robot file `path` (text `text`) at its line and column, its
+/// message after `prefix`.
+pub fn toml_error(e: &toml_edit::de::Error, text: &str, path: &str, prefix: &str) -> Error {
+    let (l, c) = e.span().map_or((1, 1), |s| line_col(text, s.start));
+    Error::input(
+        Location::at(path, l, c.to_string()),
+        format!("{prefix}{}", e.message().trim()),
+    )
 }
 
 impl Ctx<'_> {
@@ -276,14 +313,14 @@ impl Robot {
     /// Parse and validate robot TOML text but for its `[model]` table (left `None`; the whole
     /// file is read by `Robot::from_toml_str`, in `model::record`); `path` names it in messages.
     pub fn geometry_from_toml_str(text: &str, path: &str) -> Result<Robot> {
-        let ctx = Ctx { path, text };
-        let raw: RobotToml = toml::from_str(text).map_err(|e| {
-            let (l, c) = e.span().map_or((1, 1), |s| line_col(text, s.start));
-            Error::input(
-                Location::at(path, l, c.to_string()),
-                e.message().trim().to_string(),
-            )
-        })?;
+        let doc = TomlDoc::parse(text).map_err(|e| toml_error(&e, text, path, ""))?;
+        Robot::geometry_from_doc(&doc, text, path)
+    }
+
+    /// [`Robot::geometry_from_toml_str`] of the parsed `doc` of `text`.
+    pub fn geometry_from_doc(doc: &TomlDoc, text: &str, path: &str) -> Result<Robot> {
+        let ctx = Ctx { path, text, doc };
+        let raw: RobotToml = doc.get().map_err(|e| toml_error(&e, text, path, ""))?;
         let mut units = Units::default();
         if let Some(u) = &raw.units {
             if let Some(l) = &u.length {
@@ -496,7 +533,7 @@ impl Robot {
                 let mut list = Vec::new();
                 for p in &idt.get_ref().params {
                     let s = p.get_ref();
-                    if names::expand_pattern(s, &names).is_empty() {
+                    if !names::matches_any(s, &names) {
                         return Err(ctx.at(
                             p.span(),
                             format!(
@@ -533,13 +570,10 @@ impl Robot {
     /// Validate `[calibration.nominal]`, if present: every key a parameter of this robot, every
     /// value a finite number.
     fn check_nominal_record(&self, ctx: &Ctx) -> Result<()> {
-        let record: schema::CalibrationRecordToml = toml::from_str(ctx.text).map_err(|e| {
-            let (l, c) = e.span().map_or((1, 1), |s| line_col(ctx.text, s.start));
-            Error::input(
-                Location::at(ctx.path, l, c.to_string()),
-                format!("[calibration.nominal]: {}", e.message().trim()),
-            )
-        })?;
+        let record: schema::CalibrationRecordToml = ctx
+            .doc
+            .get()
+            .map_err(|e| toml_error(&e, ctx.text, ctx.path, "[calibration.nominal]: "))?;
         let Some(values) = record.calibration.and_then(|c| c.nominal) else {
             return Ok(());
         };

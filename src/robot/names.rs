@@ -15,6 +15,10 @@ pub fn glob(pattern: &str, name: &str) -> bool {
             _ => false,
         }
     }
+    // A plain name (no wildcard) matches itself only: compared without the two allocations.
+    if !pattern.contains(['*', '?']) {
+        return pattern == name;
+    }
     let p: Vec<char> = pattern.chars().collect();
     let n: Vec<char> = name.chars().collect();
     rec(&p, &n)
@@ -27,6 +31,16 @@ pub fn expand_pattern(pattern: &str, names: &[String]) -> Vec<String> {
         return names.to_vec();
     }
     names.iter().filter(|n| glob(pattern, n)).cloned().collect()
+}
+
+/// Whether a pattern matches any of `names` ([`expand_pattern`] is not empty), without
+/// collecting the matches.
+pub fn matches_any(pattern: &str, names: &[String]) -> bool {
+    let pattern = pattern.trim();
+    if pattern == "default" || pattern == "all" {
+        return !names.is_empty();
+    }
+    names.iter().any(|n| glob(pattern, n))
 }
 
 /// A sentence telling the user how this robot's parameters are named.
@@ -55,5 +69,17 @@ mod tests {
         assert!(glob("a?", "a2"));
         assert!(!glob("a?", "alpha2"));
         assert!(glob("*", "x"));
+        assert!(glob("d4", "d4"));
+        assert!(!glob("d4", "d41"));
+        assert!(!glob("d", "d4"));
+        let names = ["a1".to_string(), "d4".to_string()];
+        for p in ["a1", " d4 ", "a*", "?4", "all", "default", "x", "a?1", "*5"] {
+            assert_eq!(
+                matches_any(p, &names),
+                !expand_pattern(p, &names).is_empty(),
+                "{p}"
+            );
+        }
+        assert!(!matches_any("all", &[]));
     }
 }
