@@ -560,15 +560,20 @@ impl IkSolver {
 
 /// Solve `a x = b` for a symmetric positive definite `n x n` matrix `a` (row-major, destroyed)
 /// by [`crate::solve::cholesky`]. Returns false when `a` is not numerically positive definite.
-/// Six joints, the usual arm, get a copy of the factorisation specialised to `n = 6` (the same
-/// operations in the same order, so the same bits, without the loop bounds).
+/// Six joints, the usual arm, get the factorisation inlined with `n = 6` and the slices' lengths
+/// known (the same operations in the same order, so the same bits, without the loop bounds).
 fn cholesky_solve(a: &mut [f64], b: &[f64], x: &mut [f64], n: usize) -> bool {
     use crate::solve::cholesky::{factor, solve_factored};
-    if n == 6 {
-        if !factor(a, 6) {
+    if let (Ok(a), Ok(b), Ok(x)) = (
+        <&mut [f64; 36]>::try_from(&mut *a),
+        <&[f64; 6]>::try_from(b),
+        <&mut [f64; 6]>::try_from(&mut *x),
+    ) {
+        // Both inlined with the sizes known: unrolled, without bounds checks.
+        if !factor(&mut a[..], 6) {
             return false;
         }
-        solve_factored(a, b, x, 6);
+        solve_factored(&a[..], &b[..], &mut x[..], 6);
         return true;
     }
     if !factor(a, n) {

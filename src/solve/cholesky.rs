@@ -195,7 +195,7 @@ fn update_rows_loops(
 /// Replace the lower triangle of the symmetric `n` x `n` row-major matrix `a` by its Cholesky
 /// factor `L` (`a = L L^T`); false when `a` is not numerically positive definite (a pivot that is
 /// not a finite positive number), then `a` is partly overwritten.
-#[inline]
+#[inline(always)]
 pub fn factor(a: &mut [f64], n: usize) -> bool {
     for j in 0..n {
         let mut d = a[j * n + j];
@@ -219,7 +219,7 @@ pub fn factor(a: &mut [f64], n: usize) -> bool {
 }
 
 /// Solve `L L^T x = b` for the factor `l` that [`factor`] left in its lower triangle.
-#[inline]
+#[inline(always)]
 pub fn solve_factored(l: &[f64], b: &[f64], x: &mut [f64], n: usize) {
     for i in 0..n {
         let mut v = b[i];
