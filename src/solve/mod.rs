@@ -19,6 +19,7 @@ pub mod identifiability;
 pub mod linear;
 pub mod lm;
 pub mod metaheuristic;
+mod narrow;
 mod normal;
 pub mod pso;
 pub mod robust;
@@ -80,6 +81,10 @@ pub struct Normal {
     pub ssr: f64,
     /// Number of residual rows.
     pub rows: usize,
+    /// The residual norm of every block, in block order (`sqrt` of the block's sum of squares,
+    /// the numbers of [`robust::block_norms`] at the same point), when the path that summed
+    /// these equations kept them: narrow problems do ([`normal_equations`]), wide ones do not.
+    pub norms: Option<Vec<f64>>,
 }
 
 /// The parallel helpers live below every module ([`crate::parallel`]); re-exported here for the
@@ -94,78 +99,108 @@ pub fn normal_equations(problem: &dyn Problem, x: &[f64]) -> Normal {
         if let Some(ne) = normal::normal_equations(problem, x, threads()) {
             return ne;
         }
+        return normal_equations_by_blocks(problem, x);
     }
-    normal_equations_by_blocks(problem, x)
+    // Narrow problems: each chunk in register tiles ([`narrow`]), the reference's bytes; a chunk
+    // with a value that is not finite by the reference itself.
+    sum_chunks(
+        problem.dim(),
+        map_chunks(problem.blocks(), |range| {
+            narrow::chunk(problem, x, range.clone())
+                .unwrap_or_else(|| reference_chunk(problem, x, range))
+        }),
+    )
 }
 
 /// [`normal_equations`] block by block, each chunk on one core: the reference the wide path
-/// ([`normal`]) reproduces to the bit, and the path of narrow problems and of blocks with values
-/// that are not finite.
+/// ([`normal`]) and the narrow one ([`narrow`]) reproduce to the bit, and the path of chunks with
+/// values that are not finite.
 fn normal_equations_by_blocks(problem: &dyn Problem, x: &[f64]) -> Normal {
-    let n = problem.dim();
-    let parts: Vec<Normal> = map_chunks(problem.blocks(), |range| {
-        // Upper triangle accumulated in a flat buffer, mirrored at the end.
-        let mut jtj = vec![0.0; n * n];
-        let mut jtr = vec![0.0; n];
-        let mut ssr = 0.0;
-        let mut rows = 0;
-        // The non-zero columns of a row of a sparse block.
-        let mut nz: Vec<usize> = Vec::with_capacity(n);
-        problem.eval(x, range, true, &mut |_, r, jac| {
-            // A sparse block (error-model maps: a spline has four non-zero basis functions per
-            // joint and row) runs over its non-zero columns only; a dense one takes the blocked
-            // rank updates. Either way every sum adds the same non-zero products in the same
-            // row order, so the result is the dense one to the bit.
-            if jac.iter().filter(|v| **v != 0.0).count() * 2 < jac.len() {
-                if !accumulate_sparse(&mut jtj, &mut jtr, n, r, jac, &mut nz) {
-                    for (k, &rk) in r.iter().enumerate() {
-                        let row = &jac[k * n..(k + 1) * n];
-                        nz.clear();
-                        nz.extend((0..n).filter(|&a| row[a] != 0.0));
-                        for (i, &a) in nz.iter().enumerate() {
-                            let ja = row[a];
-                            jtr[a] += ja * rk;
-                            let dst = &mut jtj[a * n..(a + 1) * n];
-                            for &b in &nz[i..] {
-                                dst[b] += ja * row[b];
-                            }
-                        }
-                    }
-                }
-            } else {
-                accumulate(&mut jtj, &mut jtr, n, r, jac);
-            }
-            for &rk in r {
-                ssr += rk * rk;
-            }
-            rows += r.len();
-        });
-        let mut m = DMatrix::from_row_slice(n, n, &jtj);
-        for a in 0..n {
-            for b in 0..a {
-                m[(a, b)] = m[(b, a)];
-            }
-        }
-        Normal {
-            jtj: m,
-            jtr: DVector::from_vec(jtr),
-            ssr,
-            rows,
-        }
-    });
+    sum_chunks(
+        problem.dim(),
+        map_chunks(problem.blocks(), |range| reference_chunk(problem, x, range)),
+    )
+}
+
+/// The sum of the chunks' normal equations, in chunk order.
+fn sum_chunks(n: usize, parts: Vec<Normal>) -> Normal {
     let mut total = Normal {
         jtj: DMatrix::zeros(n, n),
         jtr: DVector::zeros(n),
         ssr: 0.0,
         rows: 0,
+        norms: Some(Vec::new()),
     };
     for p in parts {
         total.jtj += p.jtj;
         total.jtr += p.jtr;
         total.ssr += p.ssr;
         total.rows += p.rows;
+        total.norms = match (total.norms, p.norms) {
+            (Some(mut all), Some(part)) => {
+                all.extend(part);
+                Some(all)
+            }
+            _ => None,
+        };
     }
     total
+}
+
+/// The normal equations of the blocks `range`, block by block (the reference of every path).
+fn reference_chunk(problem: &dyn Problem, x: &[f64], range: Range<usize>) -> Normal {
+    let n = problem.dim();
+    let mut norms = BlockNorms::new(range.clone());
+    // Upper triangle accumulated in a flat buffer, mirrored at the end.
+    let mut jtj = vec![0.0; n * n];
+    let mut jtr = vec![0.0; n];
+    let mut ssr = 0.0;
+    let mut rows = 0;
+    // The non-zero columns of a row of a sparse block.
+    let mut nz: Vec<usize> = Vec::with_capacity(n);
+    problem.eval(x, range, true, &mut |b, r, jac| {
+        norms.set(b, r);
+        // A sparse block (error-model maps: a spline has four non-zero basis functions per
+        // joint and row) runs over its non-zero columns only; a dense one takes the blocked
+        // rank updates. Either way every sum adds the same non-zero products in the same
+        // row order, so the result is the dense one to the bit.
+        if jac.iter().filter(|v| **v != 0.0).count() * 2 < jac.len() {
+            if !accumulate_sparse(&mut jtj, &mut jtr, n, r, jac, &mut nz) {
+                for (k, &rk) in r.iter().enumerate() {
+                    let row = &jac[k * n..(k + 1) * n];
+                    nz.clear();
+                    nz.extend((0..n).filter(|&a| row[a] != 0.0));
+                    for (i, &a) in nz.iter().enumerate() {
+                        let ja = row[a];
+                        jtr[a] += ja * rk;
+                        let dst = &mut jtj[a * n..(a + 1) * n];
+                        for &b in &nz[i..] {
+                            dst[b] += ja * row[b];
+                        }
+                    }
+                }
+            }
+        } else {
+            accumulate(&mut jtj, &mut jtr, n, r, jac);
+        }
+        for &rk in r {
+            ssr += rk * rk;
+        }
+        rows += r.len();
+    });
+    let mut m = DMatrix::from_row_slice(n, n, &jtj);
+    for a in 0..n {
+        for b in 0..a {
+            m[(a, b)] = m[(b, a)];
+        }
+    }
+    Normal {
+        jtj: m,
+        jtr: DVector::from_vec(jtr),
+        ssr,
+        rows,
+        norms: norms.finish(),
+    }
 }
 
 /// Add one block's rows to the upper triangle of `J^T J` (row-major, `n x n`) and to `J^T r`.
@@ -373,6 +408,38 @@ fn accumulate_runs(
     }
 }
 
+/// The residual norms of the blocks of one chunk, as the sink sees them.
+pub(crate) struct BlockNorms {
+    range: Range<usize>,
+    norms: Vec<f64>,
+    seen: usize,
+}
+
+impl BlockNorms {
+    pub(crate) fn new(range: Range<usize>) -> BlockNorms {
+        BlockNorms {
+            norms: vec![0.0; range.len()],
+            range,
+            seen: 0,
+        }
+    }
+    /// Block `b`'s residuals `r`: its norm as [`robust::block_norms`] computes it.
+    #[inline]
+    pub(crate) fn set(&mut self, b: usize, r: &[f64]) {
+        if let Some(v) = b
+            .checked_sub(self.range.start)
+            .and_then(|k| self.norms.get_mut(k))
+        {
+            *v = r.iter().map(|a| a * a).sum::<f64>().sqrt();
+            self.seen += 1;
+        }
+    }
+    /// The norms, if every block of the range was seen once.
+    pub(crate) fn finish(self) -> Option<Vec<f64>> {
+        (self.seen == self.norms.len()).then_some(self.norms)
+    }
+}
+
 /// Sum of squared residuals at `x` (no Jacobian), on all cores; the same on every machine
 /// ([`map_chunks`]).
 pub fn sum_of_squares(problem: &dyn Problem, x: &[f64]) -> f64 {
@@ -546,6 +613,36 @@ mod tests {
         assert!(!accumulate_sparse(
             &mut jtj, &mut jtr, n, &[1.0; 3], &jac, &mut nz
         ));
+    }
+
+    #[test]
+    fn the_median_by_selection_is_the_sorted_middle() {
+        // Odd and even lengths, repeats, both zeros: the value of a full sort, to the bit.
+        let sorted_median = |v: &[f64]| {
+            let mut s = v.to_vec();
+            s.sort_by(f64::total_cmp);
+            let m = s.len() / 2;
+            if s.len() % 2 == 1 {
+                s[m]
+            } else {
+                0.5 * (s[m - 1] + s[m])
+            }
+        };
+        for len in 1..40usize {
+            let v: Vec<f64> = (0..len)
+                .map(|i| match (i * 7919) % 11 {
+                    0 => 0.0,
+                    1 => -0.0,
+                    k => ((i * 31) % 17) as f64 * 0.125 - k as f64,
+                })
+                .collect();
+            assert_eq!(
+                robust::median(&v).to_bits(),
+                sorted_median(&v).to_bits(),
+                "{v:?}"
+            );
+        }
+        assert_eq!(robust::median(&[]), 0.0);
     }
 
     #[test]
