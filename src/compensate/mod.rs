@@ -457,6 +457,34 @@ impl Compensator {
         later
     }
 
+    /// [`Compensator::fork`] into an existing copy `later` (made from this engine by `clone`
+    /// or an earlier fork), without allocating: the same state as `fork(skip)` gives.
+    pub fn fork_into(&self, later: &mut Compensator, skip: usize) {
+        later.rows = self.rows + skip;
+        later.prev = None;
+        later.outside.clear();
+        later.payload = self.payload;
+        later.q.copy_from_slice(&self.q);
+    }
+
+    /// [`Compensator::join`] from a copy that is kept for the next [`Compensator::fork_into`].
+    pub fn join_from(&mut self, later: &mut Compensator) {
+        self.rows = later.rows;
+        self.q.copy_from_slice(&later.q);
+        if let Some(p) = &later.prev {
+            match &mut self.prev {
+                Some(s) => s.copy_from_slice(p),
+                None => self.prev = Some(p.clone()),
+            }
+        }
+        for (j, (count, first, range)) in std::mem::take(&mut later.outside) {
+            self.outside
+                .entry(j)
+                .and_modify(|e| e.0 += count)
+                .or_insert((count, first, range));
+        }
+    }
+
     /// Take back the state of a [`Compensator::fork`] copy once this engine has done the rows
     /// before the copy's: the row count, the last row's joints, the last reached configuration and the range
     /// counts.

@@ -17,6 +17,7 @@ use crate::measure::payload::{check_header, RowCheck, PAYLOAD_COLUMNS};
 use crate::robot::Robot;
 use crate::units::{AngleUnit, Units};
 use std::io::{Read, Write};
+use std::sync::Arc;
 
 const POSE: [&str; 6] = ["x", "y", "z", "rx", "ry", "rz"];
 
@@ -611,7 +612,7 @@ impl<R: Read> TargetReader<R> {
         if threads < 2 {
             loop {
                 let mut b = self.read_block(&mut rec);
-                let d = compensate_block(comp, &b, kind, n, false);
+                let d = compensate_block(comp, &b, kind, n);
                 write(&mut w, &b, &d)?;
                 if let Some(e) = b.end.take() {
                     return Err(e);
@@ -625,12 +626,58 @@ impl<R: Read> TargetReader<R> {
             let (to_worker, blocks) = std::sync::mpsc::sync_channel::<Block>(1);
             let (to_main, done) = std::sync::mpsc::sync_channel::<(Block, Done)>(1);
             s.spawn(move || {
-                for b in blocks {
-                    let d = compensate_block(comp, &b, kind, n, true);
-                    if to_main.send((b, d)).is_err() {
-                        break;
+                // Blocks whose every row gives its start joints are done in two halves: the
+                // second by a helper thread that lives as long as the stream, on a copy of the
+                // engine made once and brought up to date per block.
+                std::thread::scope(|hs| {
+                    let (to_helper, halves) =
+                        std::sync::mpsc::sync_channel::<(Arc<Block>, Compensator, usize)>(1);
+                    let (to_worker, helped) =
+                        std::sync::mpsc::sync_channel::<(Compensator, Done)>(1);
+                    hs.spawn(move || {
+                        for (b, mut later, mid) in halves {
+                            let d = compensate_rows(&mut later, &b, kind, n, mid..b.lno.len());
+                            drop(b);
+                            if to_worker.send((later, d)).is_err() {
+                                break;
+                            }
+                        }
+                    });
+                    let mut spare: Option<Compensator> = None;
+                    for b in blocks {
+                        let len = b.lno.len();
+                        let d = if splits(&b) {
+                            let mid = len / 2;
+                            let mut later = spare.take().unwrap_or_else(|| comp.clone());
+                            comp.fork_into(&mut later, mid);
+                            let b = Arc::new(b);
+                            if to_helper.send((Arc::clone(&b), later, mid)).is_err() {
+                                unreachable!("the helper runs until this thread stops sending");
+                            }
+                            let mut first = compensate_rows(comp, &b, kind, n, 0..mid);
+                            let Ok((mut later, second)) = helped.recv() else {
+                                unreachable!("the helper answers every half it receives");
+                            };
+                            comp.join_from(&mut later);
+                            spare = Some(later);
+                            first.outcomes.extend(second.outcomes);
+                            first.joints.extend(second.joints);
+                            let Ok(b) = Arc::try_unwrap(b) else {
+                                unreachable!("the helper dropped its handle before answering");
+                            };
+                            if to_main.send((b, first)).is_err() {
+                                break;
+                            }
+                            continue;
+                        } else {
+                            compensate_rows(comp, &b, kind, n, 0..len)
+                        };
+                        if to_main.send((b, d)).is_err() {
+                            break;
+                        }
                     }
-                }
+                    drop(to_helper);
+                });
             });
             // Two blocks in flight: the worker compensates one while this thread reads the
             // next and then writes the one before.
@@ -878,24 +925,15 @@ fn compensate_rows(
     d
 }
 
-/// Compensate block `b` in order. With `split`, a block whose every row gives its start joints
-/// is done in two halves on two threads: such rows do not depend on the rows before them.
-fn compensate_block(comp: &mut Compensator, b: &Block, kind: Kind, n: usize, split: bool) -> Done {
-    let len = b.lno.len();
-    if !split || len < SPLIT_MIN || !b.has_q.iter().all(|h| *h) {
-        return compensate_rows(comp, b, kind, n, 0..len);
-    }
-    let mid = len / 2;
-    let mut later = comp.fork(mid);
-    let (mut first, second) = std::thread::scope(|s| {
-        let h = s.spawn(|| compensate_rows(&mut later, b, kind, n, mid..len));
-        let first = compensate_rows(comp, b, kind, n, 0..mid);
-        (first, h.join().expect("compensation does not panic"))
-    });
-    comp.join(later);
-    first.outcomes.extend(second.outcomes);
-    first.joints.extend(second.joints);
-    first
+/// Whether block `b` is done in two halves on two threads: every row gives its start joints
+/// (so no row depends on the rows before it) and there are enough of them.
+fn splits(b: &Block) -> bool {
+    b.lno.len() >= SPLIT_MIN && b.has_q.iter().all(|h| *h)
+}
+
+/// Compensate block `b` in order on this thread.
+fn compensate_block(comp: &mut Compensator, b: &Block, kind: Kind, n: usize) -> Done {
+    compensate_rows(comp, b, kind, n, 0..b.lno.len())
 }
 
 /// A text field for CSV, quoted when it must be.
