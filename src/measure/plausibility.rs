@@ -194,7 +194,9 @@ fn misfit(
     rot: Option<&[Matrix3<f64>]>,
     fixed: bool,
 ) -> Option<(f64, f64)> {
-    let frames: Vec<_> = joints.iter().map(|q| chain.fk(q)).collect();
+    // Chain::fk's numbers from the compiled chain (see implausible_result).
+    let mut fk = crate::kinematics::Compiled::new(chain, &[]);
+    let frames: Vec<_> = joints.iter().map(|q| fk.fk(q)).collect();
     let model: Vec<Vector3<f64>> = frames.iter().map(|f| f.p).collect();
     let t = if fixed {
         crate::kinematics::Frame::identity()
@@ -452,8 +454,11 @@ pub fn implausible_result(
     units: Units,
 ) -> Option<String> {
     let idx = crate::solve::sample_blocks(joints.len(), SAMPLE_ROWS);
+    // The compiled chain: Chain::fk's numbers (bit for bit), the constant rotations' sin_cos
+    // taken once instead of at every row.
     let tool_spread = |c: &Chain| {
-        let p: Vec<Vector3<f64>> = idx.iter().map(|&i| c.fk(joints[i]).p).collect();
+        let mut fk = crate::kinematics::Compiled::new(c, &[]);
+        let p: Vec<Vector3<f64>> = idx.iter().map(|&i| fk.fk(joints[i]).p).collect();
         spread(&p)
     };
     let (s0, s1) = (tool_spread(start), tool_spread(calibrated));
