@@ -1,6 +1,8 @@
 //! The I/O-bound commands as a user runs them, through the release binary: `kincal simulate`
 //! writing 10^6 points, `kincal evaluate` of those 10^6 points (nominal and calibrated models,
-//! bases registered), and `kincal sync` on datasets/ur5-tracker with `--robot`.
+//! bases registered), `kincal sync` on datasets/ur5-tracker with `--robot`, and (`-- small`)
+//! the README's identify of datasets/ur5-tracker (100 training points, report and calibrated
+//! robot written) with `kincal --version` beside it.
 //!
 //! `cargo bench --bench io` (or `-- evaluate` for one) prints, per command, the median wall time
 //! and CPU time (user + sys of the child process, all threads) over the samples, the wall time's
@@ -9,6 +11,11 @@
 //! physical reference measured in the same run: reading the command's input files into memory
 //! and writing as many bytes as the command wrote (`/ref`). A machine shared with other work
 //! inflates wall time; the CPU figures are the fairer ones there.
+//!
+//! The small identify is a few milliseconds, most of it process start, so it is timed over
+//! [`SMALL_SAMPLES`] runs and its ratios are to `kincal --version` measured alternately with it
+//! (the start-up floor of the same binary: loader, clap) and to the last recorded figure, 5.4 ms
+//! wall on main c544a1f (quiet machine, `perf stat -r 20`); the goal of issue #16 is 3 ms.
 
 mod common;
 
@@ -18,6 +25,12 @@ use std::process::Command;
 use std::time::Instant;
 
 const SAMPLES: usize = 5;
+
+/// Runs of the small identify and of `kincal --version` (alternating).
+const SMALL_SAMPLES: usize = 31;
+
+/// The README identify's last recorded wall time (s), main c544a1f, quiet machine.
+const SMALL_PREVIOUS: f64 = 5.4e-3;
 
 fn kincal() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_kincal"));
@@ -77,9 +90,74 @@ fn size(p: &Path) -> u64 {
     std::fs::metadata(p).map_or(0, |m| m.len())
 }
 
+/// The README's identify (as a user types it, without `--quiet`) against `kincal --version`,
+/// run alternately; prints the medians and their ratios.
+fn small(dir: &Path) {
+    let identify = || {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_kincal"));
+        c.current_dir(env!("CARGO_MANIFEST_DIR"))
+            .args(["identify", "--robot", "robots/ur5.toml", "--train", "0.7"])
+            .arg("--report")
+            .arg(dir.join("r.json"))
+            .arg("-o")
+            .arg(dir.join("c.toml"))
+            .arg("datasets/ur5-tracker/points.csv");
+        c
+    };
+    let version = || {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_kincal"));
+        c.arg("--version");
+        c
+    };
+    let timed = |cmd: &mut Command| {
+        let (c, w) = (common::children_cpu(), Instant::now());
+        run(cmd);
+        (w.elapsed().as_secs_f64(), common::children_cpu() - c)
+    };
+    // One run each first, so the page cache holds the binary and the inputs.
+    run(&mut identify());
+    run(&mut version());
+    let (mut iw, mut ic, mut vw, mut vc) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..SMALL_SAMPLES {
+        let (w, c) = timed(&mut identify());
+        iw.push(w);
+        ic.push(c);
+        let (w, c) = timed(&mut version());
+        vw.push(w);
+        vc.push(c);
+    }
+    let med = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (iw, ic, vw, vc) = (med(&mut iw), med(&mut ic), med(&mut vw), med(&mut vc));
+    println!(
+        "small identify (median of {SMALL_SAMPLES}): {:.2} ms wall, {:.2} ms CPU; kincal --version {:.2} ms wall, {:.2} ms CPU",
+        iw * 1e3,
+        ic * 1e3,
+        vw * 1e3,
+        vc * 1e3
+    );
+    println!(
+        "  identify / --version: {:.2} wall, {:.2} CPU; identify / previous {:.1} ms: {:.2} wall (goal 3 ms: {:.2})",
+        iw / vw,
+        ic / vc,
+        SMALL_PREVIOUS * 1e3,
+        iw / SMALL_PREVIOUS,
+        3e-3 / SMALL_PREVIOUS
+    );
+}
+
 fn main() {
     let dir = std::env::temp_dir().join(format!("kincal-bench-io-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temporary directory");
+    if selected("small") {
+        small(&dir);
+        if common::filter().as_deref() == Some("small") {
+            let _ = std::fs::remove_dir_all(&dir);
+            return;
+        }
+    }
     let points = dir.join("points.csv");
     let simulate = |out: &Path| {
         let mut c = kincal();
