@@ -6,7 +6,7 @@
 //! and per CPU-second (process CPU time, all threads; on a loaded machine the wall figure
 //! measures the load) over the samples, the wall figure's ratio to the previous release's
 //! figure (issue #16, measured on main 18cddbb with one thread: joint 204k, pose 123k
-//! targets/s) and to a physical reference measured in the same run: reading the same CSV into
+//! targets/s), to issue #16's goal (joint 500k, pose 300k targets/s) and to a physical reference measured in the same run: reading the same CSV into
 //! memory (every field parsed as a number) and writing the same number of output bytes. A filter
 //! argument runs the paths whose name contains it.
 
@@ -26,6 +26,9 @@ const SAMPLES: usize = 9;
 /// Previous release (issue #16, one thread): joint and pose targets per second.
 const PREVIOUS_JOINT: f64 = 204e3;
 const PREVIOUS_POSE: f64 = 123e3;
+/// Issue #16's goals: joint and pose targets per second of wall time.
+const GOAL_JOINT: f64 = 500e3;
+const GOAL_POSE: f64 = 300e3;
 
 fn robots() -> (Robot, Robot) {
     let dir = env!("CARGO_MANIFEST_DIR");
@@ -117,36 +120,40 @@ fn main() {
         std::thread::available_parallelism().map_or(1, |n| n.get())
     );
     println!(
-        "{:<30} {:>11} {:>13} {:>10} {:>11}",
-        "path", "targets/s", "per CPU-s", "/previous", "/reference"
+        "{:<30} {:>11} {:>13} {:>10} {:>7} {:>11}",
+        "path", "targets/s", "per CPU-s", "/previous", "/goal", "/reference"
     );
-    let paths: [(&str, Method, &str, f64); 4] = [
+    let paths: [(&str, Method, &str, f64, f64); 4] = [
         (
             "joint_path_tracked",
             Method::Joint,
             &tracked,
             PREVIOUS_JOINT,
+            GOAL_JOINT,
         ),
         (
             "joint_path_with_start_joints",
             Method::Joint,
             &started,
             PREVIOUS_JOINT,
+            GOAL_JOINT,
         ),
         (
             "pose_exact_path_tracked",
             Method::Pose(Redefinition::Exact),
             &tracked,
             PREVIOUS_POSE,
+            GOAL_POSE,
         ),
         (
             "pose_linear_path_tracked",
             Method::Pose(Redefinition::Linear),
             &tracked,
             PREVIOUS_POSE,
+            GOAL_POSE,
         ),
     ];
-    for (name, method, text, previous) in paths {
+    for (name, method, text, previous, goal) in paths {
         if !selected(name) {
             continue;
         }
@@ -159,9 +166,10 @@ fn main() {
         });
         let rate = ROWS as f64 / wall;
         println!(
-            "{name:<30} {rate:>11.0} {:>13.0} {:>10.2} {:>11.1}",
+            "{name:<30} {rate:>11.0} {:>13.0} {:>10.2} {:>7.2} {:>11.1}",
             ROWS as f64 / cpu,
             rate / previous,
+            rate / goal,
             wall / ref_wall
         );
     }
