@@ -168,22 +168,38 @@ fn scaled(n: &Normal, d: &[f64]) -> (DMatrix<f64>, DVector<f64>) {
     (a, g)
 }
 
-/// The damped Gauss-Newton step of the normal equations `n`: `h = D^-1 h_s` with
-/// `(A_s + mu I) h_s = -g_s` on the column-scaled system (`A_s` has a unit diagonal wherever
-/// `J^T J` has a positive one, so this is Marquardt's scaling; `mu = 0`: the Gauss-Newton step
-/// itself). `None` when the damped matrix is not numerically positive definite or the step is
-/// not finite.
-pub(crate) fn damped_step(n: &Normal, mu: f64) -> Option<Vec<f64>> {
-    let d = column_scales(n);
-    let (mut a, g) = scaled(n, &d);
-    if mu > 0.0 {
-        for i in 0..d.len() {
-            a[(i, i)] += mu;
+/// The factored damped system of one set of normal equations `n`: `(A_s + mu I)` on the
+/// column-scaled system (`A_s` has a unit diagonal wherever `J^T J` has a positive one, so this
+/// is Marquardt's scaling; `mu = 0`: Gauss-Newton), from which [`Damped::step`] takes steps for
+/// any gradient.
+pub(crate) struct Damped {
+    factor: nalgebra::Cholesky<f64, nalgebra::Dyn>,
+    d: Vec<f64>,
+}
+
+impl Damped {
+    /// The factor of `n`'s damped system; `None` when it is not numerically positive definite.
+    pub(crate) fn new(n: &Normal, mu: f64) -> Option<Damped> {
+        let d = column_scales(n);
+        let (mut a, _) = scaled(n, &d);
+        if mu > 0.0 {
+            for i in 0..d.len() {
+                a[(i, i)] += mu;
+            }
         }
+        Some(Damped {
+            factor: cholesky(a)?,
+            d,
+        })
     }
-    let h = cholesky(a)?.solve(&(-g));
-    let step: Vec<f64> = h.iter().zip(&d).map(|(h, d)| h / d).collect();
-    step.iter().all(|v| v.is_finite()).then_some(step)
+    /// The step `h = -D^-1 (A_s + mu I)^-1 D^-1 g` for the gradient `g` (`J^T r`); `None` when
+    /// it is not finite.
+    pub(crate) fn step(&self, g: &[f64]) -> Option<Vec<f64>> {
+        let gs = DVector::from_fn(self.d.len(), |i, _| -g[i] / self.d[i]);
+        let h = self.factor.solve(&gs);
+        let step: Vec<f64> = h.iter().zip(&self.d).map(|(h, d)| h / d).collect();
+        step.iter().all(|v| v.is_finite()).then_some(step)
+    }
 }
 
 /// Column norms of the Jacobian from `J^T J` (1 for columns that are zero).

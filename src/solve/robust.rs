@@ -392,6 +392,10 @@ pub const REFIT_MAX_ROUNDS: usize = 100;
 /// relative to itself from one round to the next.
 pub const REFIT_TOLERANCE: f64 = 1e-9;
 
+/// [`cauchy_refit`] keeps the last undamped round's factor of the Newton matrix while no `sqrt`
+/// weight moves by more than this relative to itself.
+const REFIT_CHORD: f64 = 1e-2;
+
 /// A rise of the objective within this fraction of it is its rounding, not a failed step.
 const REFIT_ROUNDING: f64 = 1e-12;
 
@@ -556,6 +560,34 @@ fn newton_system(problem: &dyn Problem, x: &[f64], norms: &[f64], c: f64) -> Nor
     ne
 }
 
+/// The robust gradient `sum_b w_b J_b^T r_b` at `x` (`sw`: `sqrt(w_b)` of the measurement blocks;
+/// the blocks past them with weight 1): one pass without the normal matrix, summed per fixed
+/// chunk in chunk order ([`map_chunks`]), so the same on every machine.
+fn robust_gradient(problem: &dyn Problem, x: &[f64], sw: &[f64]) -> Vec<f64> {
+    let k = problem.dim();
+    let mut g = vec![0.0; k];
+    for part in map_chunks(problem.blocks(), |range| {
+        let mut v = vec![0.0; k];
+        problem.eval(x, range, true, &mut |b, r, j| {
+            let w = sw.get(b).map_or(1.0, |s| s * s);
+            for (row, ri) in j.chunks_exact(k).zip(r) {
+                let f = w * ri;
+                if f != 0.0 {
+                    for (e, jc) in v.iter_mut().zip(row) {
+                        *e += f * jc;
+                    }
+                }
+            }
+        });
+        v
+    }) {
+        for (a, b) in g.iter_mut().zip(&part) {
+            *a += b;
+        }
+    }
+    g
+}
+
 /// What [`cauchy_refit`] did.
 #[derive(Debug, Clone)]
 pub struct Refit {
@@ -586,6 +618,7 @@ pub fn cauchy_refit(problem: &dyn Problem, x0: &[f64], n: usize) -> Refit {
     let mut norms = block_norms(problem, &x, all);
     let mut prev: Option<(Vec<f64>, f64)> = None;
     let mut mu = 0.0f64;
+    let mut frozen: Option<super::lm::Damped> = None;
     let finish = |x, rounds, settled| Refit { x, rounds, settled };
     for round in 0..REFIT_MAX_ROUNDS {
         let scale = default_scale(&norms[..n]);
@@ -607,18 +640,46 @@ pub fn cauchy_refit(problem: &dyn Problem, x0: &[f64], n: usize) -> Refit {
                 return finish(x, round, true);
             }
         }
+        // Near the answer the weights hardly move: the last round's factor serves again, with
+        // only the gradient new (a pass without the matrix), while its steps are taken.
+        let settling = matches!(&prev, Some((pw, _)) if sw
+            .iter()
+            .zip(pw)
+            .all(|(a, b)| (a - b).abs() <= REFIT_CHORD * b.max(1e-3)));
+        if settling {
+            if let Some(sys) = &frozen {
+                let g = robust_gradient(problem, &x, &sw);
+                if let Some(h) = sys.step(&g) {
+                    let xn: Vec<f64> = x.iter().zip(&h).map(|(a, b)| a + b).collect();
+                    let nn = block_norms(problem, &xn, all);
+                    if cost(&nn) - here <= REFIT_ROUNDING * here {
+                        x = xn;
+                        norms = nn;
+                        prev = Some((sw, here));
+                        continue;
+                    }
+                }
+            }
+        }
+        frozen = None;
         let ne = newton_system(problem, &x, &norms[..n], scale);
         loop {
-            let step = super::lm::damped_step(&ne, mu);
-            let trial = step.map(|h| {
-                let xn: Vec<f64> = x.iter().zip(&h).map(|(a, b)| a + b).collect();
-                let nn = block_norms(problem, &xn, all);
-                (xn, nn)
-            });
+            let sys = super::lm::Damped::new(&ne, mu);
+            let trial = sys
+                .as_ref()
+                .and_then(|s| s.step(ne.jtr.as_slice()))
+                .map(|h| {
+                    let xn: Vec<f64> = x.iter().zip(&h).map(|(a, b)| a + b).collect();
+                    let nn = block_norms(problem, &xn, all);
+                    (xn, nn)
+                });
             match trial {
                 Some((xn, nn)) if cost(&nn) - here <= REFIT_ROUNDING * here => {
                     x = xn;
                     norms = nn;
+                    if mu == 0.0 {
+                        frozen = sys;
+                    }
                     mu = if mu <= 1e-9 { 0.0 } else { mu / 10.0 };
                     break;
                 }
