@@ -22,7 +22,8 @@
 //! child) on datasets/ur10-ipa/series_a_grid.csv (2,382 training points) with series A's chosen
 //! terms without and with `+tilt` (459 and 479 identified coefficients), each against a plain
 //! geometric fit of the same points and the last figure recorded for it in docs/benchmarks.md
-//! (quiet machine: 1.84 s and 2.6 s wall on main 208364c).
+//! (quiet machine: 1.37 s and 1.60 s wall on main f5883ed, before the outlier search's Cauchy
+//! refit took one Newton step per round).
 //!
 //! The truth: robots/ur10.toml with geometric errors, an unknown measurement frame, joint-angle
 //! errors of gear orders on joints 1-3 (tens of arcseconds) and a gravity deflection of joints
@@ -64,8 +65,9 @@ const PREVIOUS_WIDEST_CPU_S: f64 = 3.4;
 const WIDEST_TILT: &str = "geometric+compliance+tilt+harmonics:8,17,23,25@1+harmonics:6,10,14,17,24,29@2+harmonics:8,17@3+spline:2@1-3,5";
 
 /// The last recorded wall seconds of [`WIDEST`] and [`WIDEST_TILT`] on series A through the CLI
-/// (docs/benchmarks.md, main 208364c, quiet machine).
-const PREVIOUS_REAL_WALL_S: [f64; 2] = [1.84, 2.6];
+/// (docs/benchmarks.md, "Re-measured at the end of the seventh session": main f5883ed, quiet
+/// machine, the lower ends).
+const PREVIOUS_REAL_WALL_S: [f64; 2] = [1.37, 1.60];
 
 /// Median (wall s, CPU s) of `samples` runs of `kincal identify` on 20 % of series A with
 /// `--model model` (none: the geometric fit), and the identified parameter count.

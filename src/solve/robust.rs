@@ -604,14 +604,17 @@ pub struct Refit {
 /// [`solve_with`]'s reweighting with the Cauchy loss and the default scale (the weights
 /// `w = 1 / (1 + s^2)` at the scale [`default_scale`] of the current residuals, and `x` the
 /// weighted least-squares answer with them), reached by one damped Newton step per round
-/// ([`newton_system`]) instead of a whole least-squares solve per round: Holland and Welsch 1977
-/// reweighting with each round one robustified Gauss-Newton step, as in Triggs et al., "Bundle
-/// adjustment - a modern synthesis", 2000, section 4.3. A step is taken when it does not raise
-/// the Cauchy objective at the round's scale (beyond its rounding, [`REFIT_ROUNDING`]), else it
-/// is damped (`(A_s + mu I) h_s = -g_s` on the column-scaled system) until it does. Converged
-/// when, from one round to the next, no `sqrt` weight moves by more than [`REFIT_TOLERANCE`]
-/// relative to itself and the objective by no more than that relative to itself; at most
-/// [`REFIT_MAX_ROUNDS`] rounds.
+/// instead of a whole least-squares solve per round: Holland and Welsch 1977 reweighting with
+/// each round one robustified Gauss-Newton step, with the second-order correction of Triggs et
+/// al., "Bundle adjustment - a modern synthesis", 2000, section 4.3 (the blocks' curvature along
+/// their residual, `w (1 - s^2) / (1 + s^2)`). A step is taken when it does not raise the Cauchy
+/// objective at the round's scale beyond its rounding (1e-12 of it), else it is damped
+/// (`(A_s + mu I) h_s = -g_s` on the column-scaled system) until it does. Once no `sqrt` weight
+/// moves by more than 1e-2 relative between rounds, the last undamped round's factor is kept and
+/// only the gradient is recomputed while its steps are taken (the same fixed point: only the
+/// gradient defines it). Converged when, from one round to the next, no `sqrt` weight moves by
+/// more than [`REFIT_TOLERANCE`] relative to itself and the objective by no more than that
+/// relative to itself; at most [`REFIT_MAX_ROUNDS`] rounds.
 pub fn cauchy_refit(problem: &dyn Problem, x0: &[f64], n: usize) -> Refit {
     let all = problem.blocks();
     let mut x = x0.to_vec();
