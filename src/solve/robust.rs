@@ -392,6 +392,10 @@ pub const REFIT_MAX_ROUNDS: usize = 100;
 /// relative to itself from one round to the next.
 pub const REFIT_TOLERANCE: f64 = 1e-9;
 
+/// [`cauchy_refit`] keeps the last undamped round's factor of the Newton matrix while no `sqrt`
+/// weight moves by more than this relative to itself.
+const REFIT_CHORD: f64 = 1e-2;
+
 /// A rise of the objective within this fraction of it is its rounding, not a failed step.
 const REFIT_ROUNDING: f64 = 1e-12;
 
@@ -556,6 +560,34 @@ fn newton_system(problem: &dyn Problem, x: &[f64], norms: &[f64], c: f64) -> Nor
     ne
 }
 
+/// The robust gradient `sum_b w_b J_b^T r_b` at `x` (`sw`: `sqrt(w_b)` of the measurement blocks;
+/// the blocks past them with weight 1): one pass without the normal matrix, summed per fixed
+/// chunk in chunk order ([`map_chunks`]), so the same on every machine.
+fn robust_gradient(problem: &dyn Problem, x: &[f64], sw: &[f64]) -> Vec<f64> {
+    let k = problem.dim();
+    let mut g = vec![0.0; k];
+    for part in map_chunks(problem.blocks(), |range| {
+        let mut v = vec![0.0; k];
+        problem.eval(x, range, true, &mut |b, r, j| {
+            let w = sw.get(b).map_or(1.0, |s| s * s);
+            for (row, ri) in j.chunks_exact(k).zip(r) {
+                let f = w * ri;
+                if f != 0.0 {
+                    for (e, jc) in v.iter_mut().zip(row) {
+                        *e += f * jc;
+                    }
+                }
+            }
+        });
+        v
+    }) {
+        for (a, b) in g.iter_mut().zip(&part) {
+            *a += b;
+        }
+    }
+    g
+}
+
 /// What [`cauchy_refit`] did.
 #[derive(Debug, Clone)]
 pub struct Refit {
@@ -572,20 +604,24 @@ pub struct Refit {
 /// [`solve_with`]'s reweighting with the Cauchy loss and the default scale (the weights
 /// `w = 1 / (1 + s^2)` at the scale [`default_scale`] of the current residuals, and `x` the
 /// weighted least-squares answer with them), reached by one damped Newton step per round
-/// ([`newton_system`]) instead of a whole least-squares solve per round: Holland and Welsch 1977
-/// reweighting with each round one robustified Gauss-Newton step, as in Triggs et al., "Bundle
-/// adjustment - a modern synthesis", 2000, section 4.3. A step is taken when it does not raise
-/// the Cauchy objective at the round's scale (beyond its rounding, [`REFIT_ROUNDING`]), else it
-/// is damped (`(A_s + mu I) h_s = -g_s` on the column-scaled system) until it does. Converged
-/// when, from one round to the next, no `sqrt` weight moves by more than [`REFIT_TOLERANCE`]
-/// relative to itself and the objective by no more than that relative to itself; at most
-/// [`REFIT_MAX_ROUNDS`] rounds.
+/// instead of a whole least-squares solve per round: Holland and Welsch 1977 reweighting with
+/// each round one robustified Gauss-Newton step, with the second-order correction of Triggs et
+/// al., "Bundle adjustment - a modern synthesis", 2000, section 4.3 (the blocks' curvature along
+/// their residual, `w (1 - s^2) / (1 + s^2)`). A step is taken when it does not raise the Cauchy
+/// objective at the round's scale beyond its rounding (1e-12 of it), else it is damped
+/// (`(A_s + mu I) h_s = -g_s` on the column-scaled system) until it does. Once no `sqrt` weight
+/// moves by more than 1e-2 relative between rounds, the last undamped round's factor is kept and
+/// only the gradient is recomputed while its steps are taken (the same fixed point: only the
+/// gradient defines it). Converged when, from one round to the next, no `sqrt` weight moves by
+/// more than [`REFIT_TOLERANCE`] relative to itself and the objective by no more than that
+/// relative to itself; at most [`REFIT_MAX_ROUNDS`] rounds.
 pub fn cauchy_refit(problem: &dyn Problem, x0: &[f64], n: usize) -> Refit {
     let all = problem.blocks();
     let mut x = x0.to_vec();
     let mut norms = block_norms(problem, &x, all);
     let mut prev: Option<(Vec<f64>, f64)> = None;
     let mut mu = 0.0f64;
+    let mut frozen: Option<super::lm::Damped> = None;
     let finish = |x, rounds, settled| Refit { x, rounds, settled };
     for round in 0..REFIT_MAX_ROUNDS {
         let scale = default_scale(&norms[..n]);
@@ -607,18 +643,46 @@ pub fn cauchy_refit(problem: &dyn Problem, x0: &[f64], n: usize) -> Refit {
                 return finish(x, round, true);
             }
         }
+        // Near the answer the weights hardly move: the last round's factor serves again, with
+        // only the gradient new (a pass without the matrix), while its steps are taken.
+        let settling = matches!(&prev, Some((pw, _)) if sw
+            .iter()
+            .zip(pw)
+            .all(|(a, b)| (a - b).abs() <= REFIT_CHORD * b.max(1e-3)));
+        if settling {
+            if let Some(sys) = &frozen {
+                let g = robust_gradient(problem, &x, &sw);
+                if let Some(h) = sys.step(&g) {
+                    let xn: Vec<f64> = x.iter().zip(&h).map(|(a, b)| a + b).collect();
+                    let nn = block_norms(problem, &xn, all);
+                    if cost(&nn) - here <= REFIT_ROUNDING * here {
+                        x = xn;
+                        norms = nn;
+                        prev = Some((sw, here));
+                        continue;
+                    }
+                }
+            }
+        }
+        frozen = None;
         let ne = newton_system(problem, &x, &norms[..n], scale);
         loop {
-            let step = super::lm::damped_step(&ne, mu);
-            let trial = step.map(|h| {
-                let xn: Vec<f64> = x.iter().zip(&h).map(|(a, b)| a + b).collect();
-                let nn = block_norms(problem, &xn, all);
-                (xn, nn)
-            });
+            let sys = super::lm::Damped::new(&ne, mu);
+            let trial = sys
+                .as_ref()
+                .and_then(|s| s.step(ne.jtr.as_slice()))
+                .map(|h| {
+                    let xn: Vec<f64> = x.iter().zip(&h).map(|(a, b)| a + b).collect();
+                    let nn = block_norms(problem, &xn, all);
+                    (xn, nn)
+                });
             match trial {
                 Some((xn, nn)) if cost(&nn) - here <= REFIT_ROUNDING * here => {
                     x = xn;
                     norms = nn;
+                    if mu == 0.0 {
+                        frozen = sys;
+                    }
                     mu = if mu <= 1e-9 { 0.0 } else { mu / 10.0 };
                     break;
                 }
