@@ -506,6 +506,18 @@ pub fn sample_blocks(blocks: usize, max: usize) -> Vec<usize> {
     (0..max).map(|i| i * blocks / max).collect()
 }
 
+/// Test data: a seed hashed (a multiply-add step and a xor-shift-multiply mix) to its mixed bits
+/// and a uniform value in `[-0.5, 0.5)`, for the normal-equation tests' Jacobian entries.
+#[cfg(test)]
+pub(crate) fn hashed(seed: u64) -> (u64, f64) {
+    let mut s = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    s ^= s >> 29;
+    s = s.wrapping_mul(0xbf58476d1ce4e5b9);
+    (s, (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

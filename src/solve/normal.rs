@@ -552,12 +552,7 @@ mod tests {
     }
 
     fn value(seed: u64) -> f64 {
-        let mut s = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        s ^= s >> 29;
-        s = s.wrapping_mul(0xbf58476d1ce4e5b9);
-        let u = (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+        let (s, u) = crate::solve::hashed(seed);
         match s % 17 {
             0 => 0.0,
             1 => -0.0,
