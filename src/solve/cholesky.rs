@@ -94,27 +94,8 @@ const SPLIT: usize = 64;
 /// column `j0 + c`), compiled for AVX2 where the processor has it (separate multiplies and adds,
 /// so the same bytes as without it).
 fn update_rows(done: &[f64], n: usize, j0: usize, j1: usize, cols: &mut [&mut [f64]], r0: usize) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the processor supports AVX2, checked just above.
-        unsafe { update_rows_avx2(done, n, j0, j1, cols, r0) };
-        return;
-    }
-    update_rows_loops(done, n, j0, j1, cols, r0);
-}
-
-/// [`update_rows`] compiled for AVX2 (the caller checks the processor has it).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn update_rows_avx2(
-    done: &[f64],
-    n: usize,
-    j0: usize,
-    j1: usize,
-    cols: &mut [&mut [f64]],
-    r0: usize,
-) {
-    update_rows_loops(done, n, j0, j1, cols, r0);
+    avx2_or_plain!(update_rows_loops;
+        done: &[f64], n: usize, j0: usize, j1: usize, cols: &mut [&mut [f64]], r0: usize)
 }
 
 /// The loops of [`update_rows`]: four columns and four rows at a time below each group's

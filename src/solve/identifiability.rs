@@ -420,20 +420,7 @@ fn combine8(acc: &[f64; 8], b: &[f64], v: &[f64]) -> f64 {
 /// `v <- a b + v` (nalgebra's `v.axpy(a, b, 1.0)`: each `a b_r` rounded, then the sum), then
 /// `next . v` summed as [`dot8`]; 0 when `next` is empty.
 fn axpy_dot(v: &mut [f64], a: f64, b: &[f64], next: &[f64]) -> f64 {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the processor supports AVX2, checked just above.
-        return unsafe { axpy_dot_avx2(v, a, b, next) };
-    }
-    axpy_dot_impl(v, a, b, next)
-}
-
-/// [`axpy_dot`] compiled for AVX2 (the caller checks the processor has it): separate
-/// multiplies and adds, so the same bytes as without it.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn axpy_dot_avx2(v: &mut [f64], a: f64, b: &[f64], next: &[f64]) -> f64 {
-    axpy_dot_impl(v, a, b, next)
+    avx2_or_plain!(axpy_dot_impl; v: &mut [f64], a: f64, b: &[f64], next: &[f64] => f64)
 }
 
 /// The loop of [`axpy_dot`].

@@ -10,6 +10,32 @@
 //! This module imports nothing above `kinematics`, `robot`, `params` and `units`: `measure`
 //! implements [`Problem`] for its measurement kinds and `identify` runs the pipeline.
 
+/// `$loops($args)` compiled for AVX2 where the processor has it (checked at run time), else
+/// as built. The loops are `#[inline(always)]` functions of separate multiplies and adds (no
+/// fused multiply-add), so both give the same bytes: AVX2 only runs four entries per
+/// instruction. Every AVX2 path of the solvers goes through here.
+macro_rules! avx2_or_plain {
+    ($loops:path; $($arg:ident: $ty:ty),* $(,)? $(=> $ret:ty)?) => {{
+        #[cfg(target_arch = "x86_64")]
+        {
+            #[target_feature(enable = "avx2")]
+            unsafe fn avx2($($arg: $ty),*) $(-> $ret)? {
+                $loops($($arg),*)
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the processor supports AVX2, checked just above.
+                unsafe { avx2($($arg),*) }
+            } else {
+                $loops($($arg),*)
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            $loops($($arg),*)
+        }
+    }};
+}
+
 pub mod abc;
 pub mod cholesky;
 pub mod de;
@@ -212,20 +238,7 @@ fn reference_chunk(problem: &dyn Problem, x: &[f64], range: Range<usize>) -> Nor
 /// On x86-64 processors with AVX2 the same loops run four entries per instruction: separate
 /// multiplies and adds (no fused multiply-add), so the same bytes as without it.
 fn accumulate(jtj: &mut [f64], jtr: &mut [f64], n: usize, r: &[f64], jac: &[f64]) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the processor supports AVX2, checked just above.
-        unsafe { accumulate_avx2(jtj, jtr, n, r, jac) };
-        return;
-    }
-    accumulate_rows(jtj, jtr, n, r, jac);
-}
-
-/// [`accumulate`] compiled for AVX2 (the caller checks the processor has it).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn accumulate_avx2(jtj: &mut [f64], jtr: &mut [f64], n: usize, r: &[f64], jac: &[f64]) {
-    accumulate_rows(jtj, jtr, n, r, jac);
+    avx2_or_plain!(accumulate_rows; jtj: &mut [f64], jtr: &mut [f64], n: usize, r: &[f64], jac: &[f64])
 }
 
 /// The loops of [`accumulate`].
@@ -313,29 +326,10 @@ fn accumulate_sparse(
             _ => runs.push((a, a + 1)),
         }
     }
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the processor supports AVX2, checked just above.
-        unsafe { accumulate_runs_avx2(jtj, jtr, n, r, jac, &runs) };
-        return true;
-    }
-    accumulate_runs(jtj, jtr, n, r, jac, &runs);
+    let runs = &runs[..];
+    avx2_or_plain!(accumulate_runs;
+        jtj: &mut [f64], jtr: &mut [f64], n: usize, r: &[f64], jac: &[f64], runs: &[(usize, usize)]);
     true
-}
-
-/// [`accumulate_runs`] compiled for AVX2 (the caller checks the processor has it): separate
-/// multiplies and adds, so the same bytes as without it.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn accumulate_runs_avx2(
-    jtj: &mut [f64],
-    jtr: &mut [f64],
-    n: usize,
-    r: &[f64],
-    jac: &[f64],
-    runs: &[(usize, usize)],
-) {
-    accumulate_runs(jtj, jtr, n, r, jac, runs);
 }
 
 /// The loops of [`accumulate_sparse`]: for each non-zero column `a`, the rows (three at a time,

@@ -100,15 +100,8 @@ impl Chunk {
     /// Accumulate the batch and empty it.
     fn flush(&mut self) {
         if self.finite && !self.r.is_empty() {
-            #[cfg(target_arch = "x86_64")]
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the processor supports AVX2, checked just above.
-                unsafe { flush_avx2(self) };
-                self.r.clear();
-                self.d.clear();
-                return;
-            }
-            flush_loops(self);
+            let c = &mut *self;
+            avx2_or_plain!(flush_loops; c: &mut Chunk);
         }
         self.r.clear();
         self.d.clear();
@@ -146,14 +139,6 @@ fn all_finite(v: &[f64]) -> bool {
     v.iter()
         .fold(0u64, |f, x| f | ((x.to_bits() & EXP) == EXP) as u64)
         == 0
-}
-
-/// [`flush_loops`] compiled for AVX2 (the caller checks the processor has it): separate
-/// multiplies and adds, so the same bytes as without it.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn flush_avx2(c: &mut Chunk) {
-    flush_loops(c);
 }
 
 /// The loops of [`Chunk::flush`]: every tile down every row of the batch, then `J^T r`.

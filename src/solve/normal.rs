@@ -122,28 +122,9 @@ impl Part {
         any: &mut [u8],
         list: &mut [usize],
     ) {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the processor supports AVX2, checked just above.
-            unsafe { self.push_avx2(r, jac, n, lay, any, list) };
-            return;
-        }
-        self.push_loops(r, jac, n, lay, any, list);
-    }
-
-    /// [`Part::push`] compiled for AVX2 (the caller checks the processor has it).
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn push_avx2(
-        &mut self,
-        r: &[f64],
-        jac: &[f64],
-        n: usize,
-        lay: &Layout,
-        any: &mut [u8],
-        list: &mut [usize],
-    ) {
-        self.push_loops(r, jac, n, lay, any, list);
+        let part = self;
+        avx2_or_plain!(Part::push_loops; part: &mut Part, r: &[f64], jac: &[f64], n: usize,
+            lay: &Layout, any: &mut [u8], list: &mut [usize]);
     }
 
     /// The loops of [`Part::push`].
@@ -253,28 +234,8 @@ fn accumulate(
     w: usize,
     workers: usize,
 ) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the processor supports AVX2, checked just above.
-        unsafe { accumulate_avx2(sums, parts, lay, tiles, w, workers) };
-        return;
-    }
-    accumulate_loops(sums, parts, lay, tiles, w, workers);
-}
-
-/// [`accumulate`] compiled for AVX2 (the caller checks the processor has it): separate
-/// multiplies and adds, so the same bytes as without it.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn accumulate_avx2(
-    sums: &mut Sums,
-    parts: &[Arc<Part>],
-    lay: &Layout,
-    tiles: &[(usize, usize)],
-    w: usize,
-    workers: usize,
-) {
-    accumulate_loops(sums, parts, lay, tiles, w, workers);
+    avx2_or_plain!(accumulate_loops; sums: &mut Sums, parts: &[Arc<Part>], lay: &Layout,
+        tiles: &[(usize, usize)], w: usize, workers: usize);
 }
 
 /// The loops of [`accumulate`].
