@@ -17,6 +17,33 @@
 
 #![warn(missing_docs)]
 
+/// `$loops($args)` compiled for AVX2 where the processor has it (checked at run time), else
+/// as built. The loops are `#[inline(always)]` functions of separate multiplies and adds (no
+/// fused multiply-add), so both give the same bytes: AVX2 only runs four entries per
+/// instruction. Every AVX2 path goes through here (the solvers' and the vectorised sine and
+/// cosine of `kinematics::trig`); defined at the crate root so every module sees it.
+macro_rules! avx2_or_plain {
+    ($loops:path; $($arg:ident: $ty:ty),* $(,)? $(=> $ret:ty)?) => {{
+        #[cfg(target_arch = "x86_64")]
+        {
+            #[target_feature(enable = "avx2")]
+            unsafe fn avx2($($arg: $ty),*) $(-> $ret)? {
+                $loops($($arg),*)
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the processor supports AVX2, checked just above.
+                unsafe { avx2($($arg),*) }
+            } else {
+                $loops($($arg),*)
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            $loops($($arg),*)
+        }
+    }};
+}
+
 pub mod cli;
 pub mod compensate;
 pub mod error;

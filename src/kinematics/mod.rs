@@ -12,6 +12,7 @@ mod compiled;
 mod frame;
 pub mod ik;
 pub mod register;
+pub mod trig;
 
 pub use compiled::Compiled;
 pub use frame::{rotation_vector, rpy_from_matrix, rpy_matrix, Frame};
