@@ -118,7 +118,7 @@ pub fn search_harmonics(
                 let w = jv.norm_squared();
                 let u = jv.dot(&r[i]);
                 let q = joints[i][j];
-                let (s1, c1) = q.sin_cos();
+                let (s1, c1) = crate::kinematics::trig::sin_cos(q);
                 let (mut sp, mut cp) = (0.0, 1.0); // order 0
                 let (mut s, mut c) = (s1, c1);
                 for k in 1..=ko {
@@ -172,7 +172,7 @@ pub fn search_harmonics(
         };
         picked[j].push(k);
         for i in 0..m {
-            let (s, c) = (k as f64 * joints[i][j]).sin_cos();
+            let (s, c) = crate::kinematics::trig::sin_cos(k as f64 * joints[i][j]);
             r[i] -= joint_jac[i][j] * (ca * s + cb * c);
         }
     }

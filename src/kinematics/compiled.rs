@@ -95,7 +95,7 @@ impl Compiled {
                     v,
                 },
                 (None, true) => {
-                    let (s, c) = v.sin_cos();
+                    let (s, c) = super::trig::sin_cos(v);
                     let (i, j) = columns(el.op);
                     Step::Turn { i, j, s, c }
                 }

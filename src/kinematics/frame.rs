@@ -49,7 +49,7 @@ impl Frame {
             Op::Ty => self.p += self.r.column(1) * v,
             Op::Tz => self.p += self.r.column(2) * v,
             Op::Rx | Op::Ry | Op::Rz => {
-                let (s, c) = v.sin_cos();
+                let (s, c) = super::trig::sin_cos(v);
                 let (i, j) = match op {
                     Op::Rx => (1, 2),
                     Op::Ry => (2, 0),
@@ -88,9 +88,10 @@ impl Frame {
 
 /// `Rz(rz) Ry(ry) Rx(rx)` for `rpy = [rx, ry, rz]` in radians.
 pub fn rpy_matrix(rpy: [f64; 3]) -> Matrix3<f64> {
-    let (sx, cx) = rpy[0].sin_cos();
-    let (sy, cy) = rpy[1].sin_cos();
-    let (sz, cz) = rpy[2].sin_cos();
+    let (s, c) = super::trig::sin_cos_lanes(&rpy);
+    let (sx, cx) = (s[0], c[0]);
+    let (sy, cy) = (s[1], c[1]);
+    let (sz, cz) = (s[2], c[2]);
     Matrix3::new(
         cz * cy,
         cz * sy * sx - sz * cx,

@@ -3,7 +3,7 @@
 //! measurement frame is unknown.
 
 use super::{PointProblem, Points};
-use crate::kinematics::{register, Frame, Op};
+use crate::kinematics::{register, trig, Frame, Op};
 use crate::solve::{BlockSink, Problem};
 use nalgebra::{Matrix3, Vector3};
 use std::ops::Range;
@@ -142,7 +142,7 @@ impl FastPoints {
                     seg.push(f);
                     f = Frame::identity();
                     q.push(jv);
-                    let (s, c) = (el.value + jv).sin_cos();
+                    let (s, c) = trig::sin_cos(el.value + jv);
                     cs.push((c, s));
                     next += 1;
                 } else {
@@ -166,7 +166,7 @@ impl FastPoints {
             .free
             .iter()
             .map(|&(_, i, _)| {
-                let (s, c) = x[i].sin_cos();
+                let (s, c) = trig::sin_cos(x[i]);
                 (x[i], c, s)
             })
             .collect();

@@ -452,7 +452,7 @@ impl ErrorModel {
             match &f.basis {
                 Basis::Harmonics { orders } => {
                     for (i, &k) in orders.iter().enumerate() {
-                        let (s, c) = (k as f64 * x).sin_cos();
+                        let (s, c) = crate::kinematics::trig::sin_cos(k as f64 * x);
                         out.push((f.first + 2 * i, s));
                         out.push((f.first + 2 * i + 1, c));
                     }
