@@ -41,6 +41,23 @@ fn per_point(q: &[Vec<f64>], mut f: impl FnMut(&[f64]) -> f64) -> f64 {
     t[SAMPLES / 2]
 }
 
+/// Median CPU time per point (ns) of `f` over all points, four points per call.
+fn per_point4(q: &[Vec<f64>], mut f: impl FnMut([&[f64]; 4]) -> f64) -> f64 {
+    let mut t: Vec<f64> = (0..SAMPLES)
+        .map(|_| {
+            let start = thread_cpu_ns();
+            let mut acc = 0.0;
+            for qi in q.chunks_exact(4) {
+                acc += f(black_box([&qi[0], &qi[1], &qi[2], &qi[3]]));
+            }
+            black_box(acc);
+            (thread_cpu_ns() - start) / q.len() as f64
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[SAMPLES / 2]
+}
+
 fn main() {
     // `cargo bench` passes `--bench`; a filter argument is ignored (one group).
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("robots/ur5.toml");
@@ -73,6 +90,15 @@ fn main() {
         comp.point_jacobian(qi, &mut jac).x + jac[3 * n - 1]
     });
 
+    let comp_fk4 = per_point4(&q, |qi| fk_only.fk4(qi)[3].p.x);
+    let mut tw4: Vec<Vec<Twist>> = vec![vec![Twist::default(); n]; 4];
+    let comp_fkj4 = per_point4(&q, |qi| {
+        let [a, b, c, d] = &mut tw4[..] else {
+            unreachable!("four")
+        };
+        comp.fk_jacobian4(qi, [a, b, c, d])[3].p.x + tw4[3][n - 1].lin.x
+    });
+
     println!(
         "UR5, {} elements, {n} parameters, {POINTS} points x {SAMPLES} samples (median per point)",
         chain.elements.len()
@@ -101,6 +127,12 @@ fn main() {
     row(
         "Compiled::point_jacobian (identify, points)",
         comp_point,
+        PREVIOUS_FK_JACOBIAN,
+    );
+    row("Compiled::fk4 (four points a walk)", comp_fk4, PREVIOUS_FK);
+    row(
+        "Compiled::fk_jacobian4 (four a walk; identify)",
+        comp_fkj4,
         PREVIOUS_FK_JACOBIAN,
     );
 }

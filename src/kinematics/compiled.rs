@@ -22,7 +22,7 @@
 //! The one difference from [`Chain`]: where a dropped element would have turned an exact `-0.0`
 //! entry into `+0.0`, the compiled chain keeps `-0.0`; no sum of nonzero terms sees the sign.
 
-use super::{Chain, Frame, Op, Twist};
+use super::{trig, Chain, Frame, Op, Twist};
 use nalgebra::Vector3;
 
 /// One step of the compiled forward pass.
@@ -54,6 +54,36 @@ pub struct Compiled {
     rotation: Vec<bool>,
     /// Per derivative, the axis and origin recorded by the last pass.
     marks: Vec<(Vector3<f64>, Vector3<f64>)>,
+    /// The same for the last pass of four points ([`Compiled::fk_jacobian4`]), as lanes.
+    marks4: Vec<Mark4>,
+}
+
+/// Four points' frames as lanes: entry `[k][l]` is point `l`'s, the rotation column by column
+/// (`r[3 * column + row]`).
+#[derive(Debug, Clone, Copy)]
+struct Frames4 {
+    r: [[f64; 4]; 9],
+    p: [[f64; 4]; 3],
+}
+
+/// Four points' axis (`[0..3]`) and origin (`[3..6]`) of one derivative, as lanes.
+type Mark4 = [[f64; 4]; 6];
+
+impl Frames4 {
+    /// `f` in every lane.
+    fn splat(f: &Frame) -> Self {
+        Frames4 {
+            r: std::array::from_fn(|e| [f.r[(e % 3, e / 3)]; 4]),
+            p: std::array::from_fn(|k| [f.p[k]; 4]),
+        }
+    }
+    /// Lane `l`'s frame.
+    fn lane(&self, l: usize) -> Frame {
+        Frame {
+            r: nalgebra::Matrix3::from_fn(|row, col| self.r[3 * col + row][l]),
+            p: Vector3::new(self.p[0][l], self.p[1][l], self.p[2][l]),
+        }
+    }
 }
 
 /// The columns a rotation about `op`'s axis mixes (as [`Frame::apply`]).
@@ -95,7 +125,7 @@ impl Compiled {
                     v,
                 },
                 (None, true) => {
-                    let (s, c) = super::trig::sin_cos(v);
+                    let (s, c) = trig::sin_cos(v);
                     let (i, j) = columns(el.op);
                     Step::Turn { i, j, s, c }
                 }
@@ -115,6 +145,11 @@ impl Compiled {
             rotation: which
                 .iter()
                 .map(|&e| chain.elements[e].op.is_rotation())
+                .collect(),
+            // The prefix's marks in every lane (the four-point walk starts after them too).
+            marks4: marks
+                .iter()
+                .map(|(a, o)| [[a.x; 4], [a.y; 4], [a.z; 4], [o.x; 4], [o.y; 4], [o.z; 4]])
                 .collect(),
             marks,
         }
@@ -169,6 +204,45 @@ impl Compiled {
         f
     }
 
+    /// [`Compiled::fk`] of four points at once, `q[l]` giving frame `l`: the same numbers (the
+    /// same operations, each on four lanes; AVX2 where the processor has it).
+    pub fn fk4(&mut self, q: [&[f64]; 4]) -> [Frame; 4] {
+        let f = walk4(&self.steps[self.prefix..], &self.start, q, None);
+        std::array::from_fn(|l| f.lane(l))
+    }
+
+    /// [`Compiled::fk_jacobian`] of four points at once, `q[l]` giving frame `l` and the
+    /// derivatives `out[l]`: the same numbers.
+    pub fn fk_jacobian4(&mut self, q: [&[f64]; 4], out: [&mut [Twist]; 4]) -> [Frame; 4] {
+        let f = walk4(
+            &self.steps[self.prefix..],
+            &self.start,
+            q,
+            Some(&mut self.marks4[..]),
+        );
+        let frames: [Frame; 4] = std::array::from_fn(|l| f.lane(l));
+        for (l, out) in out.into_iter().enumerate() {
+            debug_assert_eq!(out.len(), self.marks4.len());
+            let tip = frames[l].p;
+            for ((o, m), &rot) in out.iter_mut().zip(&self.marks4).zip(&self.rotation) {
+                let axis = Vector3::new(m[0][l], m[1][l], m[2][l]);
+                *o = if rot {
+                    let origin = Vector3::new(m[3][l], m[4][l], m[5][l]);
+                    Twist {
+                        lin: axis.cross(&(tip - origin)),
+                        ang: axis,
+                    }
+                } else {
+                    Twist {
+                        lin: axis,
+                        ang: Vector3::zeros(),
+                    }
+                };
+            }
+        }
+        frames
+    }
+
     /// The tool point and its derivative with respect to each compiled element's value, written
     /// row-major as the 3 x [`Compiled::len`] block `jac` (the position rows of
     /// [`Compiled::fk_jacobian`]; no orientation is formed).
@@ -218,4 +292,71 @@ fn run(
         }
     }
     f
+}
+
+/// [`run`] for four points at once from the prefix's frame `start` (every lane), with AVX2
+/// where the processor has it; records the marks in `marks` if given.
+fn walk4(steps: &[Step], start: &Frame, q: [&[f64]; 4], marks: Option<&mut [Mark4]>) -> Frames4 {
+    avx2_or_plain!(run4; steps: &[Step], start: &Frame, q: [&[f64]; 4], marks: Option<&mut [Mark4]> => Frames4)
+}
+
+/// The operations of [`run`] on four lanes: each lane computes what [`run`] computes for its
+/// point, in the same order (separate multiplies and adds, the same `trig` operations).
+#[inline(always)]
+fn run4(steps: &[Step], start: &Frame, q: [&[f64]; 4], mut marks: Option<&mut [Mark4]>) -> Frames4 {
+    let mut f = Frames4::splat(start);
+    for step in steps {
+        match *step {
+            Step::Move { axis, v } => {
+                for k in 0..3 {
+                    for l in 0..4 {
+                        f.p[k][l] += f.r[3 * axis + k][l] * v;
+                    }
+                }
+            }
+            Step::Turn { i, j, s, c } => turn4(&mut f, i, j, &[s; 4], &[c; 4]),
+            Step::Joint { op, value, joint } => {
+                let x: [f64; 4] = std::array::from_fn(|l| value + q[l][joint]);
+                if op.is_rotation() {
+                    let (s, c) = trig::sin_cos_lanes(&x);
+                    let (i, j) = columns(op);
+                    turn4(&mut f, i, j, &s, &c);
+                } else {
+                    let axis = op.axis();
+                    for k in 0..3 {
+                        for (l, &v) in x.iter().enumerate() {
+                            f.p[k][l] += f.r[3 * axis + k][l] * v;
+                        }
+                    }
+                }
+            }
+            Step::Mark { axis, slot } => {
+                if let Some(m) = marks.as_deref_mut() {
+                    m[slot] = [
+                        f.r[3 * axis],
+                        f.r[3 * axis + 1],
+                        f.r[3 * axis + 2],
+                        f.p[0],
+                        f.p[1],
+                        f.p[2],
+                    ];
+                }
+            }
+        }
+    }
+    f
+}
+
+/// The rotation of [`Frame::apply`] on four lanes: columns `i`, `j` become
+/// `ci c + cj s` and `cj c - ci s`.
+#[inline(always)]
+fn turn4(f: &mut Frames4, i: usize, j: usize, s: &[f64; 4], c: &[f64; 4]) {
+    for k in 0..3 {
+        for l in 0..4 {
+            let a = f.r[3 * i + k][l];
+            let b = f.r[3 * j + k][l];
+            f.r[3 * i + k][l] = a * c[l] + b * s[l];
+            f.r[3 * j + k][l] = b * c[l] - a * s[l];
+        }
+    }
 }

@@ -109,6 +109,25 @@ proptest! {
             prop_assert!(a[k] == b[k], "element {}: {:?} {:?}", which[k], a[k], b[k]);
             prop_assert!(jac[k] == a[k].lin.x && jac[n + k] == a[k].lin.y && jac[2 * n + k] == a[k].lin.z);
         }
+        // Four points at once: lane by lane the numbers of one point (to the bit, signs of zeros
+        // included), whatever the other lanes hold.
+        let qs: Vec<Vec<f64>> = (0..4)
+            .map(|l| q.iter().map(|v| v * (1.0 + 0.3 * l as f64) - 0.2 * l as f64).collect())
+            .collect();
+        let mut tw4: Vec<Vec<Twist>> = vec![vec![Twist::default(); n]; 4];
+        let [t0, t1, t2, t3] = &mut tw4[..] else { unreachable!() };
+        let f4 = comp.fk_jacobian4([&qs[0], &qs[1], &qs[2], &qs[3]], [t0, t1, t2, t3]);
+        let fk4 = Compiled::new(&chain, &[]).fk4([&qs[0], &qs[1], &qs[2], &qs[3]]);
+        let bits = |f: &Frame| f.r.iter().chain(f.p.iter()).map(|v| v.to_bits()).collect::<Vec<u64>>();
+        for l in 0..4 {
+            let fl = comp.fk_jacobian(&qs[l], &mut b);
+            prop_assert_eq!(bits(&f4[l]), bits(&fl));
+            prop_assert_eq!(bits(&fk4[l]), bits(&fl));
+            for k in 0..n {
+                let tb = |t: &Twist| t.lin.iter().chain(t.ang.iter()).map(|v| v.to_bits()).collect::<Vec<u64>>();
+                prop_assert_eq!(tb(&tw4[l][k]), tb(&b[k]), "lane {}, element {}", l, which[k]);
+            }
+        }
     }
 
     #[test]

@@ -98,7 +98,7 @@ impl<D: ToolMeasurements> Problem for ToolProblem<'_, D> {
 /// elements `params` of `chain` offset by `x`: the blocks `(sink index, measurement)` of
 /// `blocks`, with their Jacobian when `want_jac`. The perturbed chain is compiled once
 /// ([`Compiled`]: constant rotations' sin/cos once, no allocation per measurement), then walked
-/// once per measurement.
+/// for four measurements at a time (the same numbers as one walk each).
 #[allow(clippy::too_many_arguments)]
 pub fn eval_tool<D: ToolMeasurements>(
     chain: &Chain,
@@ -116,7 +116,36 @@ pub fn eval_tool<D: ToolMeasurements>(
     let mut tw = vec![Twist::default(); if want_jac { n } else { 0 }];
     let mut jac = vec![0.0; if want_jac { D::ROWS * n } else { 0 }];
     let mut r = vec![0.0; D::ROWS];
+    // Four measurements per walk of the chain ([`Compiled::fk4`], [`Compiled::fk_jacobian4`]:
+    // each the numbers of its own walk), handed to the sink in order; the last few one by one.
+    let mut tw4: Vec<Vec<Twist>> = vec![vec![Twist::default(); tw.len()]; 4];
+    let mut group = [(0, 0); 4];
+    let mut held = 0;
     for (s, i) in blocks {
+        group[held] = (s, i);
+        held += 1;
+        if held < 4 {
+            continue;
+        }
+        held = 0;
+        let q = group.map(|(_, i)| data.joints(i));
+        let frames = if want_jac {
+            let [a, b, c, d] = &mut tw4[..] else {
+                unreachable!("four work spaces")
+            };
+            comp.fk_jacobian4(q, [a, b, c, d])
+        } else {
+            comp.fk4(q)
+        };
+        for (l, &(s, i)) in group.iter().enumerate() {
+            if want_jac {
+                D::jacobian(&tw4[l], weight, &mut jac);
+            }
+            data.residual(i, &frames[l], weight, &mut r);
+            sink(s, &r, &jac);
+        }
+    }
+    for &(s, i) in &group[..held] {
         let q = data.joints(i);
         let f = if want_jac {
             let f = comp.fk_jacobian(q, &mut tw);
