@@ -95,34 +95,6 @@ pub fn sin_cos_lanes<const N: usize>(x: &[f64; N]) -> ([f64; N], [f64; N]) {
     lanes(x, &SIN, &COS)
 }
 
-/// [`sin_cos`] of every `x[i]` into `s[i]`, `c[i]` (the same bits), four lanes at a time, with
-/// AVX2 when the processor has it. The three slices have the same length.
-pub fn sin_cos_slice(x: &[f64], s: &mut [f64], c: &mut [f64]) {
-    debug_assert!(x.len() == s.len() && x.len() == c.len());
-    avx2_or_plain!(slice_loops; x: &[f64], s: &mut [f64], c: &mut [f64]);
-}
-
-#[inline(always)]
-fn slice_loops(x: &[f64], s: &mut [f64], c: &mut [f64]) {
-    let mut chunks = x.chunks_exact(4);
-    let mut at = 0;
-    for xs in chunks.by_ref() {
-        let xs: &[f64; 4] = xs.try_into().expect("chunks of 4");
-        let (ss, cs) = sin_cos_lanes(xs);
-        s[at..at + 4].copy_from_slice(&ss);
-        c[at..at + 4].copy_from_slice(&cs);
-        at += 4;
-    }
-    let rest = chunks.remainder();
-    if !rest.is_empty() {
-        let mut xs = [0.0; 4];
-        xs[..rest.len()].copy_from_slice(rest);
-        let (ss, cs) = sin_cos_lanes(&xs);
-        s[at..].copy_from_slice(&ss[..rest.len()]);
-        c[at..].copy_from_slice(&cs[..rest.len()]);
-    }
-}
-
 /// `a` where `mask` is all ones, `b` where it is zero.
 #[inline(always)]
 fn select(mask: u64, a: f64, b: f64) -> f64 {

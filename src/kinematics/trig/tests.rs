@@ -388,15 +388,7 @@ fn lanes_match<const N: usize>(x: [f64; N]) -> Result<(), TestCaseError> {
             x[i]
         );
     }
-    let (mut ss, mut cs) = ([0.0; N], [0.0; N]);
-    sin_cos_slice(&x, &mut ss, &mut cs);
-    prop_assert_eq!(bits_of(&ss), bits_of(&s));
-    prop_assert_eq!(bits_of(&cs), bits_of(&c));
     Ok(())
-}
-
-fn bits_of(v: &[f64]) -> Vec<u64> {
-    v.iter().map(|x| x.to_bits()).collect()
 }
 
 /// An argument of any kind: ordinary, near a multiple of pi/2, huge, tiny or not finite.
@@ -421,15 +413,5 @@ proptest! {
     #[test]
     fn eight_lanes_are_the_scalar_bits(x in prop::array::uniform8(argument())) {
         lanes_match(x)?;
-    }
-
-    #[test]
-    fn slices_of_any_length_are_the_scalar_bits(x in prop::collection::vec(argument(), 0..14)) {
-        let (mut s, mut c) = (vec![0.0; x.len()], vec![0.0; x.len()]);
-        sin_cos_slice(&x, &mut s, &mut c);
-        for i in 0..x.len() {
-            let (si, ci) = sin_cos(x[i]);
-            prop_assert_eq!((s[i].to_bits(), c[i].to_bits()), (si.to_bits(), ci.to_bits()));
-        }
     }
 }
