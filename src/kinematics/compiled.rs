@@ -5,8 +5,14 @@
 //! Within one evaluation of many measurements every element without a joint variable is a
 //! constant. Compiling the chain once
 //!
-//! - computes `sin_cos` of every constant rotation (the UR5's 18 of its 24 rotations: its twists,
-//!   Hayati's `beta`s, the base and tool), where [`Chain::fk`] computes them for every point;
+//! - computes the sine and cosine of every constant rotation (the UR5's 18 of its 24 rotations:
+//!   its twists, Hayati's `beta`s, the base and tool), where [`Chain::fk`] computes them for
+//!   every point; every sine and cosine here and in [`Chain`] is [`trig::sin_cos`] (kincal's
+//!   own, not the C library's), inlined at each joint rotation of the walk, where it overlaps the
+//!   frame products (computing a point's joint sines before its walk measured slower);
+//! - walks four points at once if asked ([`Compiled::fk4`], [`Compiled::fk_jacobian4`]): the
+//!   same operations on four lanes, the joints' sines and cosines by [`trig::sin_cos_lanes`]
+//!   across the points, so each lane has the numbers of its own walk;
 //! - drops the constant elements whose value is exactly zero (a rotation by `+-0` or a
 //!   translation by `+-0` leaves the frame's numbers as they are: `x cos 0 + y sin 0 = x`);
 //! - records which frames the requested derivatives need, so a point writes only those and
