@@ -84,10 +84,20 @@ where
     I: IntoIterator<Item = T>,
     T: Into<OsString> + Clone,
 {
-    let cli = match command()
-        .try_get_matches_from(args)
-        .and_then(|m| Cli::from_arg_matches(&m))
-    {
+    let args: Vec<OsString> = args.into_iter().map(Into::into).collect();
+    // A run that parses is parsed by the command of its own subcommand alone; anything else
+    // (help, version, a usage error) by the whole command, so that every message is its own.
+    let quick = subcommand_of(&args)
+        .and_then(command_for)
+        .and_then(|c| c.try_get_matches_from(&args).ok())
+        .and_then(|m| Cli::from_arg_matches(&m).ok());
+    let parsed = match quick {
+        Some(c) => Ok(c),
+        None => command()
+            .try_get_matches_from(&args)
+            .and_then(|m| Cli::from_arg_matches(&m)),
+    };
+    let cli = match parsed {
         Ok(c) => c,
         Err(e) => {
             use clap::error::ErrorKind;
@@ -133,6 +143,63 @@ where
     }
 }
 
+/// The subcommand `args` name (after the program name and any `-q`/`--quiet`), when the
+/// arguments ask for no help and no version: a run [`command_for`] may parse.
+fn subcommand_of(args: &[OsString]) -> Option<&str> {
+    let rest = args.get(1..)?;
+    if rest.iter().any(|a| {
+        matches!(
+            a.to_str(),
+            None | Some("-h" | "--help" | "-V" | "--version" | "help")
+        )
+    }) {
+        return None;
+    }
+    rest.iter()
+        .filter_map(|a| a.to_str())
+        .find(|a| !matches!(*a, "-q" | "--quiet"))
+        .filter(|a| !a.starts_with('-'))
+}
+
+/// [`command`] with the one subcommand `name` (its arguments as [`Cli`] declares them, without
+/// the help texts of the others, which cost more to build than the whole run parses): what a
+/// run of `name` is parsed with. `None` for a name that is not a subcommand.
+fn command_for(name: &str) -> Option<clap::Command> {
+    use clap::Args;
+    type Augment = fn(clap::Command) -> clap::Command;
+    let (name, augment): (&'static str, Augment) = match name {
+        "robot" => ("robot", robot::RobotArgs::augment_args),
+        "fk" => ("fk", fk::FkArgs::augment_args),
+        "sync" => ("sync", sync::SyncArgs::augment_args),
+        "simulate" => ("simulate", simulate::SimulateArgs::augment_args),
+        "identify" => ("identify", identify::IdentifyArgs::augment_args),
+        "evaluate" => ("evaluate", evaluate::EvaluateArgs::augment_args),
+        "compensate" => ("compensate", compensate::CompensateArgs::augment_args),
+        "plan" => ("plan", plan::PlanArgs::augment_args),
+        "completions" => ("completions", shell::CompletionsArgs::augment_args),
+        "man" => ("man", shell::ManArgs::augment_args),
+        "report" => ("report", report::ReportArgs::augment_args),
+        _ => return None,
+    };
+    let sub = augment(clap::Command::new(name));
+    // Cli's own argument and settings, as its derive declares them (the test
+    // `one_subcommand_parses_as_the_whole_command` compares them).
+    let top = clap::Command::new("kincal")
+        .version(env!("KINCAL_VERSION"))
+        .propagate_version(true)
+        .subcommand_required(true)
+        .arg_required_else_help(true)
+        .arg(
+            clap::Arg::new("quiet")
+                .short('q')
+                .long("quiet")
+                .value_name("QUIET")
+                .global(true)
+                .action(clap::ArgAction::SetTrue),
+        );
+    Some(top.subcommand(sub))
+}
+
 /// Parse a file argument that must name a file: `-` (standard input or output) is refused by
 /// name, for the flags where it is not supported.
 pub(crate) fn file_arg(s: &str) -> std::result::Result<std::path::PathBuf, String> {
@@ -170,5 +237,135 @@ mod tests {
     #[test]
     fn cli_is_well_formed() {
         command().debug_assert();
+    }
+
+    /// Every argument of `c` and its subcommands: (path, the argument's settings), help texts
+    /// left out (the one-subcommand command has none of them).
+    fn arguments(c: &clap::Command, path: &str, out: &mut Vec<(String, String)>) {
+        for a in c.get_arguments() {
+            let a = a.clone().help(None::<&str>).long_help(None::<&str>);
+            let a = a.help_heading(None::<&str>);
+            out.push((path.to_string(), format!("{a:?}")));
+        }
+        for s in c.get_subcommands() {
+            arguments(s, &format!("{path} {}", s.get_name()), out);
+        }
+    }
+
+    #[test]
+    fn one_subcommand_parses_as_the_whole_command() {
+        let mut full = command();
+        full.build();
+        let names: Vec<String> = full
+            .get_subcommands()
+            .map(|s| s.get_name().to_string())
+            .filter(|n| n != "help")
+            .collect();
+        assert_eq!(names.len(), 11);
+        for name in &names {
+            let mut one = command_for(name).expect("every subcommand");
+            one.build();
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            let fs = full.find_subcommand(name).expect("listed");
+            let os = one.find_subcommand(name).expect("its one");
+            arguments(fs, name, &mut a);
+            arguments(os, name, &mut b);
+            // with_examples moves the positionals last (mut_arg), which changes no parse.
+            a.sort();
+            b.sort();
+            assert_eq!(a.len(), b.len(), "{name}");
+            for (x, y) in a.iter().zip(&b) {
+                assert_eq!(x, y, "{name}");
+            }
+            assert_eq!(
+                format!("{:?}", full.get_arguments().collect::<Vec<_>>().len()),
+                format!("{:?}", one.get_arguments().collect::<Vec<_>>().len())
+            );
+            for (x, y) in [(fs, os)] {
+                assert_eq!(
+                    x.is_subcommand_required_set(),
+                    y.is_subcommand_required_set()
+                );
+                assert_eq!(
+                    x.get_subcommands()
+                        .map(|s| s.get_name())
+                        .collect::<Vec<_>>(),
+                    y.get_subcommands()
+                        .map(|s| s.get_name())
+                        .collect::<Vec<_>>()
+                );
+            }
+        }
+        assert_eq!(
+            full.is_subcommand_required_set(),
+            command_for("fk").expect("fk").is_subcommand_required_set()
+        );
+        // The same values from both, and the same refusals.
+        let runs: [&[&str]; 8] = [
+            &[
+                "identify", "--robot", "r.toml", "--train", "0.7", "--report", "x.json", "-o",
+                "c.toml", "p.csv",
+            ],
+            &[
+                "-q", "identify", "--robot", "r.toml", "p.csv", "--seed", "4", "--quiet",
+            ],
+            &[
+                "identify", "--robot", "r.toml", "--solver", "de", "--bounds", "1,0.1", "p.csv",
+                "q.csv",
+            ],
+            &[
+                "evaluate",
+                "--robot",
+                "r.toml",
+                "--calibrated",
+                "c.toml",
+                "p.csv",
+            ],
+            &[
+                "simulate",
+                "--robot",
+                "r.toml",
+                "--measure",
+                "points",
+                "--count",
+                "10",
+            ],
+            &["robot", "show", "r.toml"],
+            &["identify", "--robot", "r.toml", "--train", "x", "p.csv"],
+            &["identify", "--robot", "-", "p.csv"],
+        ];
+        for run in runs {
+            let args: Vec<OsString> = std::iter::once("kincal")
+                .chain(run.iter().copied())
+                .map(OsString::from)
+                .collect();
+            let name = subcommand_of(&args).expect("a subcommand");
+            let whole = command()
+                .try_get_matches_from(&args)
+                .and_then(|m| Cli::from_arg_matches(&m))
+                .map(|c| format!("{c:?}"));
+            let one = command_for(name)
+                .expect("listed")
+                .try_get_matches_from(&args)
+                .and_then(|m| Cli::from_arg_matches(&m))
+                .map(|c| format!("{c:?}"));
+            match (whole, one) {
+                (Ok(w), Ok(o)) => assert_eq!(w, o),
+                (Err(_), Err(_)) => {}
+                (w, o) => panic!("{run:?}: {w:?} against {o:?}"),
+            }
+        }
+        for help in [
+            &["identify", "--help"][..],
+            &["--version"],
+            &["help", "identify"],
+            &[],
+        ] {
+            let args: Vec<OsString> = std::iter::once("kincal")
+                .chain(help.iter().copied())
+                .map(OsString::from)
+                .collect();
+            assert_eq!(subcommand_of(&args), None, "{help:?}");
+        }
     }
 }

@@ -638,6 +638,19 @@ impl Robot {
     /// The chain (mm, rad) and its named parameters, one per element, in chain order:
     /// base `x y z rz ry rx`, then each joint's elements, then tool `x y z rz ry rx`.
     pub fn compile(&self) -> (Chain, Vec<Param>) {
+        self.compile_with(true)
+    }
+
+    /// [`Robot::compile`], the parameters named when `named` (else their names are empty: what
+    /// [`Robot::chain`] and [`Robot::reach`] need costs no name formatting).
+    fn compile_with(&self, named: bool) -> (Chain, Vec<Param>) {
+        let name = |a: std::fmt::Arguments| {
+            if named {
+                a.to_string()
+            } else {
+                String::new()
+            }
+        };
         let u = &self.units;
         let mut el = Vec::new();
         let mut params = Vec::new();
@@ -673,7 +686,15 @@ impl Robot {
         ];
         for (op, i, n) in POSE {
             let (g, id) = (ParamGroup::Base, ParamId::Base(i));
-            push(op, self.base[i], None, format!("base.{n}"), g, id, &mut el);
+            push(
+                op,
+                self.base[i],
+                None,
+                name(format_args!("base.{n}")),
+                g,
+                id,
+                &mut el,
+            );
         }
         for (i, j) in self.joints.iter().enumerate() {
             let n = i + 1;
@@ -688,12 +709,20 @@ impl Robot {
             match j.convention {
                 Convention::Dh => {
                     let theta = row(RowField::Theta);
-                    push(Op::Rz, j.theta, jr, format!("theta{n}"), g, theta, &mut el);
+                    push(
+                        Op::Rz,
+                        j.theta,
+                        jr,
+                        name(format_args!("theta{n}")),
+                        g,
+                        theta,
+                        &mut el,
+                    );
                     push(
                         Op::Tz,
                         j.d,
                         jp,
-                        format!("d{n}"),
+                        name(format_args!("d{n}")),
                         g,
                         row(RowField::D),
                         &mut el,
@@ -702,7 +731,7 @@ impl Robot {
                         Op::Tx,
                         j.a,
                         None,
-                        format!("a{n}"),
+                        name(format_args!("a{n}")),
                         g,
                         row(RowField::A),
                         &mut el,
@@ -712,13 +741,21 @@ impl Robot {
                         Op::Rx,
                         j.alpha,
                         None,
-                        format!("alpha{n}"),
+                        name(format_args!("alpha{n}")),
                         g,
                         alpha,
                         &mut el,
                     );
                     let beta = row(RowField::Beta);
-                    push(Op::Ry, j.beta, None, format!("beta{n}"), g, beta, &mut el);
+                    push(
+                        Op::Ry,
+                        j.beta,
+                        None,
+                        name(format_args!("beta{n}")),
+                        g,
+                        beta,
+                        &mut el,
+                    );
                 }
                 Convention::Mdh => {
                     let alpha = row(RowField::Alpha);
@@ -726,7 +763,7 @@ impl Robot {
                         Op::Rx,
                         j.alpha,
                         None,
-                        format!("alpha{n}"),
+                        name(format_args!("alpha{n}")),
                         g,
                         alpha,
                         &mut el,
@@ -735,18 +772,26 @@ impl Robot {
                         Op::Tx,
                         j.a,
                         None,
-                        format!("a{n}"),
+                        name(format_args!("a{n}")),
                         g,
                         row(RowField::A),
                         &mut el,
                     );
                     let theta = row(RowField::Theta);
-                    push(Op::Rz, j.theta, jr, format!("theta{n}"), g, theta, &mut el);
+                    push(
+                        Op::Rz,
+                        j.theta,
+                        jr,
+                        name(format_args!("theta{n}")),
+                        g,
+                        theta,
+                        &mut el,
+                    );
                     push(
                         Op::Tz,
                         j.d,
                         jp,
-                        format!("d{n}"),
+                        name(format_args!("d{n}")),
                         g,
                         row(RowField::D),
                         &mut el,
@@ -758,7 +803,7 @@ impl Robot {
                             e.op,
                             e.value,
                             e.joint.then_some(i),
-                            format!("link{n}.e{}", k + 1),
+                            name(format_args!("link{n}.e{}", k + 1)),
                             g,
                             ParamId::Ets(i, k),
                             &mut el,
@@ -769,7 +814,15 @@ impl Robot {
         }
         for (op, i, n) in POSE {
             let (g, id) = (ParamGroup::Tool, ParamId::Tool(i));
-            push(op, self.tool[i], None, format!("tool.{n}"), g, id, &mut el);
+            push(
+                op,
+                self.tool[i],
+                None,
+                name(format_args!("tool.{n}")),
+                g,
+                id,
+                &mut el,
+            );
         }
         (Chain::new(el), params)
     }
@@ -779,7 +832,7 @@ impl Robot {
     /// least 1 mm. The scale of the robot: the default orientation weight of pose logs, the
     /// bound of a plausible measurement. (Not [`Chain::translation_sum`], which counts the base.)
     pub fn reach(&self) -> f64 {
-        let (chain, params) = self.compile();
+        let (chain, params) = self.compile_with(false);
         params
             .iter()
             .filter(|p| p.group != ParamGroup::Base && p.quantity == Quantity::Length)
@@ -814,7 +867,7 @@ impl Robot {
 
     /// The compiled chain alone.
     pub fn chain(&self) -> Chain {
-        self.compile().0
+        self.compile_with(false).0
     }
 
     /// All parameter names in chain order.
