@@ -834,8 +834,8 @@ fn write_outcome(a: &IdentifyArgs, outcome: pipeline::Identified) -> Result<()> 
             }
         )));
     }
-    // The report is committed first, so that its sync (on a thread of its own) runs while the
-    // calibrated robot is formatted and written; both are renamed together at the run's end.
+    // Both are synced together (the report's on a thread of its own) and renamed together at
+    // the run's end.
     if let Some(o) = report_out {
         o.commit()?;
     }

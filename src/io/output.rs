@@ -3,9 +3,9 @@
 //! A file output is written to a short hidden temporary beside it (`.kincal-PID-N.tmp`, so that
 //! a legal 255-byte name still works) and moved into place on [`Output::commit`]. Inside a
 //! [`Staging`] (the command line opens one per run) a commit only *stages* the output: it is
-//! written fully, its sync to disk is started on a thread of its own (so the syncs of a run's
-//! outputs overlap each other and the rest of the run), and every staged output is moved into
-//! place together by [`Staging::commit`] at the end of the run, once every sync has finished;
+//! written fully, and every staged output is synced to disk (all at once: each but the last on a
+//! thread of its own) and moved into place together by [`Staging::commit`] at the end of the
+//! run, once every sync has finished;
 //! a run that fails, or is interrupted by SIGINT or
 //! SIGTERM, leaves none of its outputs and none of its temporaries. A device or pipe target
 //! (`/dev/null`, a FIFO) gets its bytes at the commit instead of being replaced by a file.
@@ -51,9 +51,10 @@ enum Staged {
     Device { dest: PathBuf, bytes: Vec<u8> },
 }
 
-/// The sync to disk of a staged temporary: on a thread of its own, or done (when no thread
-/// could be started, or it failed while writing).
+/// The sync to disk of a staged temporary: not begun (until the staging's commit), on a thread
+/// of its own, or done (when no thread could be started, or it failed while writing).
 enum Syncing {
+    Pending(std::fs::File),
     Running(std::thread::JoinHandle<std::io::Result<()>>),
     Done(std::io::Result<()>),
 }
@@ -75,9 +76,10 @@ impl Syncing {
         }
     }
 
-    /// Wait for the sync to finish.
+    /// Wait for the sync to finish (a pending one is synced here).
     fn wait(self) -> std::io::Result<()> {
         match self {
+            Syncing::Pending(f) => f.sync_all(),
             Syncing::Done(r) => r,
             Syncing::Running(h) => h
                 .join()
@@ -194,15 +196,44 @@ impl Drop for Staging {
 /// Durability: each temporary is complete on disk (its `fsync` returned) before any output is
 /// renamed over an existing file, so a crash at any moment leaves each output either its old
 /// file or the new one whole, never a truncated or half-written one (the order of write, fsync,
-/// rename that POSIX `rename` and `fsync` allow one to rely on; the syncs, on threads of their
-/// own since [`Output::commit`], overlap one another and what the run still computes, and a
-/// journalling file system such as ext4 commits concurrent ones together).
+/// rename that POSIX `rename` and `fsync` allow one to rely on; the syncs run at the same time,
+/// and a journalling file system such as ext4 commits concurrent ones together).
 pub fn commit_staged() -> Result<()> {
     let mut reg = registry();
     let Some(mut staged) = reg.staged.as_mut().map(std::mem::take) else {
         return Ok(());
     };
     let mut failure = None;
+    // Every sync runs at once: each pending one but the last on a thread of its own, the last
+    // on this thread, which would otherwise only wait. Issued together, the syncs of a
+    // journalling file system such as ext4 can share one journal commit; each thread is one
+    // fewer than a sync thread per output (a thread start costs this process about as much as
+    // formatting a robot file).
+    let pending: Vec<usize> = (staged.iter().enumerate())
+        .filter(|(_, (_, s))| {
+            matches!(
+                s,
+                Staged::Rename {
+                    sync: Syncing::Pending(_),
+                    ..
+                }
+            )
+        })
+        .map(|(i, _)| i)
+        .collect();
+    if let Some((&last, first)) = pending.split_last() {
+        for &i in first.iter().chain([&last]) {
+            if let Staged::Rename { sync, .. } = &mut staged[i].1 {
+                if let Syncing::Pending(f) = std::mem::replace(sync, Syncing::Done(Ok(()))) {
+                    *sync = if i == last {
+                        Syncing::Done(f.sync_all())
+                    } else {
+                        Syncing::start(f)
+                    };
+                }
+            }
+        }
+    }
     // The lock is held while waiting: a SIGINT meanwhile removes the temporaries only after
     // the syncs (bounded) finish, and then nothing is renamed.
     for (name, s) in &mut staged {
@@ -430,9 +461,8 @@ impl Output {
                 };
                 let mut reg = registry();
                 if let Some(staged) = reg.staged.as_mut() {
-                    // Synced on a thread while the run goes on; waited for, before any rename,
-                    // by the staging's commit.
-                    let sync = Syncing::start(f);
+                    // Synced, before any rename, by the staging's commit.
+                    let sync = Syncing::Pending(f);
                     staged.push((name.clone(), Staged::Rename { tmp, dest, sync }));
                     return Ok(());
                 }
