@@ -267,6 +267,14 @@ fn first_pass_into(v: &mut [f64], basis: &[&[f64]], proj: &mut [f64]) {
     }
 }
 
+/// Column `c` of `jac` divided by `norm` (`jac.column(c) / norm`, element by element), read
+/// as the slice it is in the column-major matrix.
+fn unit_column(jac: &DMatrix<f64>, c: usize, norm: f64) -> DVector<f64> {
+    let m = jac.nrows();
+    let col = &jac.as_slice()[c * m..(c + 1) * m];
+    DVector::from_iterator(m, col.iter().map(|x| x / norm))
+}
+
 /// Keep or set aside column `c` from its orthogonalised `v` and projections `proj` on the `k`
 /// basis vectors: the new basis vector when kept.
 fn decide(
@@ -276,9 +284,11 @@ fn decide(
     k: usize,
     tolerance: f64,
 ) -> (Step, Option<Vec<f64>>) {
-    let res = v.norm();
+    // nalgebra's `v.norm()`: the square root of `0 + v.dotc(v)`, which sums as [`dot8`] (a sum
+    // of squares is not negative, so the zero added changes no bit); `v / res` element by element.
+    let res = dot8(v.as_slice(), v.as_slice()).sqrt();
     if res > tolerance && m > k {
-        let b: Vec<f64> = (v / res).iter().copied().collect();
+        let b: Vec<f64> = v.as_slice().iter().map(|x| x / res).collect();
         proj.push(res);
         (Step::Kept(proj), Some(b))
     } else {
@@ -301,7 +311,7 @@ fn orthogonalise_on_one(
             steps.push((c, Step::Zero));
             continue;
         }
-        let mut v: DVector<f64> = jac.column(c) / norms[c];
+        let mut v = unit_column(jac, c, norms[c]);
         let refs: Vec<&[f64]> = basis.iter().map(|b| b.as_slice()).collect();
         let mut proj = Vec::with_capacity(refs.len() + 1);
         first_pass(v.as_mut_slice(), &refs, &mut proj);
@@ -330,7 +340,7 @@ fn orthogonalise_ahead(
         .copied()
         .filter(|&c| !is_zero(norms, c))
         .collect();
-    let column = |c: usize| -> DVector<f64> { jac.column(c) / norms[c] };
+    let column = |c: usize| -> DVector<f64> { unit_column(jac, c, norms[c]) };
     let mut decided: Vec<(usize, Step)> = Vec::with_capacity(live.len());
     std::thread::scope(|s| {
         type Job = (usize, Vec<Arc<Vec<f64>>>);
