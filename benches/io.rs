@@ -13,9 +13,11 @@
 //! inflates wall time; the CPU figures are the fairer ones there.
 //!
 //! The small identify is a few milliseconds, most of it process start, so it is timed over
-//! [`SMALL_SAMPLES`] runs and its ratios are to `kincal --version` measured alternately with it
-//! (the start-up floor of the same binary: loader, clap) and to the last recorded figure, 5.4 ms
-//! wall on main c544a1f (quiet machine, `perf stat -r 20`); the goal of issue #16 is 3 ms.
+//! [`SMALL_SAMPLES`] runs and its ratios are to `kincal --version` and `/bin/true` measured
+//! alternately with it (the start-up floor of the same binary, and of any process on the
+//! machine) and to the last recorded figure, 5.0 ms wall on main b769e95 (`perf stat -r 40`,
+//! load 1.2); the goal of issue #16 is 3 ms. Its outputs go to the temporary directory, so on a
+//! disk their two `fsync`s are in the wall time.
 
 mod common;
 
@@ -26,11 +28,11 @@ use std::time::Instant;
 
 const SAMPLES: usize = 5;
 
-/// Runs of the small identify and of `kincal --version` (alternating).
+/// Runs of the small identify, of `kincal --version` and of `/bin/true` (alternating).
 const SMALL_SAMPLES: usize = 31;
 
-/// The README identify's last recorded wall time (s), main c544a1f, quiet machine.
-const SMALL_PREVIOUS: f64 = 5.4e-3;
+/// The README identify's last recorded wall time (s), main b769e95, load 1.2.
+const SMALL_PREVIOUS: f64 = 5.0e-3;
 
 fn kincal() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_kincal"));
@@ -109,6 +111,7 @@ fn small(dir: &Path) {
         c.arg("--version");
         c
     };
+    let true_ = || Command::new("/bin/true");
     let timed = |cmd: &mut Command| {
         let (c, w) = (common::children_cpu(), Instant::now());
         run(cmd);
@@ -117,7 +120,9 @@ fn small(dir: &Path) {
     // One run each first, so the page cache holds the binary and the inputs.
     run(&mut identify());
     run(&mut version());
+    run(&mut true_());
     let (mut iw, mut ic, mut vw, mut vc) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut tw, mut tc) = (Vec::new(), Vec::new());
     for _ in 0..SMALL_SAMPLES {
         let (w, c) = timed(&mut identify());
         iw.push(w);
@@ -125,23 +130,31 @@ fn small(dir: &Path) {
         let (w, c) = timed(&mut version());
         vw.push(w);
         vc.push(c);
+        let (w, c) = timed(&mut true_());
+        tw.push(w);
+        tc.push(c);
     }
     let med = |v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
     let (iw, ic, vw, vc) = (med(&mut iw), med(&mut ic), med(&mut vw), med(&mut vc));
+    let (tw, tc) = (med(&mut tw), med(&mut tc));
     println!(
-        "small identify (median of {SMALL_SAMPLES}): {:.2} ms wall, {:.2} ms CPU; kincal --version {:.2} ms wall, {:.2} ms CPU",
+        "small identify (median of {SMALL_SAMPLES}): {:.2} ms wall, {:.2} ms CPU; kincal --version {:.2} ms wall, {:.2} ms CPU; /bin/true {:.2} ms wall, {:.2} ms CPU",
         iw * 1e3,
         ic * 1e3,
         vw * 1e3,
-        vc * 1e3
+        vc * 1e3,
+        tw * 1e3,
+        tc * 1e3
     );
     println!(
-        "  identify / --version: {:.2} wall, {:.2} CPU; identify / previous {:.1} ms: {:.2} wall (goal 3 ms: {:.2})",
+        "  identify / --version: {:.2} wall, {:.2} CPU; identify / /bin/true: {:.2} wall, {:.2} CPU; identify / previous {:.1} ms: {:.2} wall (goal 3 ms: {:.2})",
         iw / vw,
         ic / vc,
+        iw / tw,
+        ic / tc,
         SMALL_PREVIOUS * 1e3,
         iw / SMALL_PREVIOUS,
         3e-3 / SMALL_PREVIOUS

@@ -474,18 +474,18 @@ pub fn implausible_result(
     for (k, &e) in elements.iter().enumerate() {
         let (a, b) = (&start.elements[e], &calibrated.elements[e]);
         let d = (b.value - a.value).abs();
-        let (bad, shown) = if a.op.is_rotation() {
-            (
-                d.is_nan() || d > MAX_ANGLE_CHANGE,
-                format!("{:.4} {}", units.ang_out(d), units.angle.name()),
-            )
+        let rotation = a.op.is_rotation();
+        let bad = if rotation {
+            d.is_nan() || d > MAX_ANGLE_CHANGE
         } else {
-            (
-                d.is_nan() || d > MAX_LENGTH_CHANGE * reach,
-                format!("{:.4} {lu}", units.len_out(d)),
-            )
+            d.is_nan() || d > MAX_LENGTH_CHANGE * reach
         };
         if bad {
+            let shown = if rotation {
+                format!("{:.4} {}", units.ang_out(d), units.angle.name())
+            } else {
+                format!("{:.4} {lu}", units.len_out(d))
+            };
             return Some(format!(
                 "{} changed by {shown}, more than any calibration error of this robot (limits {:.4} {lu} and {:.4} {}): check the log's units and rows",
                 names.get(k).map_or("a parameter", |s| s.as_str()),
