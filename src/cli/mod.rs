@@ -278,23 +278,18 @@ mod tests {
                 assert_eq!(x, y, "{name}");
             }
             assert_eq!(
-                format!("{:?}", full.get_arguments().collect::<Vec<_>>().len()),
-                format!("{:?}", one.get_arguments().collect::<Vec<_>>().len())
+                full.get_arguments().count(),
+                one.get_arguments().count(),
+                "{name}"
             );
-            for (x, y) in [(fs, os)] {
-                assert_eq!(
-                    x.is_subcommand_required_set(),
-                    y.is_subcommand_required_set()
-                );
-                assert_eq!(
-                    x.get_subcommands()
-                        .map(|s| s.get_name())
-                        .collect::<Vec<_>>(),
-                    y.get_subcommands()
-                        .map(|s| s.get_name())
-                        .collect::<Vec<_>>()
-                );
-            }
+            assert_eq!(
+                fs.is_subcommand_required_set(),
+                os.is_subcommand_required_set()
+            );
+            let subs = |c: &clap::Command| {
+                (c.get_subcommands().map(|s| s.get_name().to_string())).collect::<Vec<_>>()
+            };
+            assert_eq!(subs(fs), subs(os), "{name}");
         }
         assert_eq!(
             full.is_subcommand_required_set(),
