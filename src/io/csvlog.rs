@@ -565,6 +565,9 @@ pub fn parse_table(text: &str, name: &str, spec: &TableSpec) -> Result<Table> {
     } else {
         text
     };
+    if let Some(table) = parse_plain(text, name, spec) {
+        return table;
+    }
     let (prep, rdr) = prepare(text, name, spec)?;
     let ctx = prep.context(name, spec);
     let rows = match parallel_body(text, &rdr, &ctx) {
@@ -622,23 +625,7 @@ fn prepare<'t>(
     name: &str,
     spec: &TableSpec,
 ) -> Result<(Prepared, csv::Reader<&'t [u8]>)> {
-    let format = &spec.format;
-    let scale = match (&spec.scale, format.has_units()) {
-        (Some(s), _) => s.clone(),
-        (None, false) => HashMap::new(),
-        (None, true) => {
-            return Err(Error::Failed(
-                "internal: a log format with unit overrides was used without a robot (use TableSpec::with_format)".into(),
-            ))
-        }
-    };
-    let delimiter = format.delimiter.unwrap_or_else(|| detect_delimiter(text));
-    if delimiter == b',' && format.decimal == crate::io::logformat::Decimal::Comma {
-        return Err(Error::input(
-            Location::file(name),
-            "decimal commas need a ';' or tab separator, but this log is comma-separated",
-        ));
-    }
+    let (scale, delimiter) = settings(text, name, spec)?;
     // Flexible: a row with the wrong number of fields is refused by `read_rows`, which knows
     // its line (the csv reader does not count comment lines).
     let mut rdr = csv::ReaderBuilder::new()
@@ -659,6 +646,74 @@ fn prepare<'t>(
         .iter()
         .map(|h| h.trim_start_matches('\u{feff}').to_string())
         .collect();
+    let prep = resolve(headers, header_line, scale, delimiter, name, spec)?;
+    Ok((prep, rdr))
+}
+
+/// [`parse_table`] of a small log whose first line is its header and that [`plain_bytes`] holds,
+/// without the csv reader (whose set-up, a state table, costs more than reading such a log): the
+/// header split at the delimiter and each name trimmed (`str::trim`), which is what the csv reader
+/// (no quote to honour, `Trim::All`) gives for such a line, then [`resolve`] and [`read_plain`]
+/// as [`parse_table`] runs them. `None` whenever anything is not plainly valid (a setting, the
+/// header, a row): [`parse_table`] then reads the log as before and gives its table or error.
+fn parse_plain(text: &str, name: &str, spec: &TableSpec) -> Option<Result<Table>> {
+    if text.len() >= PARALLEL_BYTES || !plain_bytes(text.as_bytes()) {
+        return None;
+    }
+    let (line, body) = text.split_once('\n')?;
+    if line.trim().is_empty() || line.trim_start().starts_with('#') || line.starts_with('\u{feff}')
+    {
+        return None;
+    }
+    let (scale, delimiter) = settings(text, name, spec).ok()?;
+    if !delimiter.is_ascii() || matches!(delimiter, b'\n' | b'#') {
+        return None;
+    }
+    let headers: Vec<String> = (line.split(delimiter as char))
+        .map(|h| h.trim().to_string())
+        .collect();
+    if headers.iter().any(|h| h.is_empty()) {
+        return None;
+    }
+    let prep = resolve(headers, 1, scale, delimiter, name, spec).ok()?;
+    let ctx = prep.context(name, spec);
+    let (rows, _) = read_plain(body, 1, &ctx)?;
+    Some(finish(rows, prep, name, spec))
+}
+
+/// The unit scales and the delimiter of a log (the checks before its header is read).
+fn settings(text: &str, name: &str, spec: &TableSpec) -> Result<(HashMap<String, f64>, u8)> {
+    let format = &spec.format;
+    let scale = match (&spec.scale, format.has_units()) {
+        (Some(s), _) => s.clone(),
+        (None, false) => HashMap::new(),
+        (None, true) => {
+            return Err(Error::Failed(
+                "internal: a log format with unit overrides was used without a robot (use TableSpec::with_format)".into(),
+            ))
+        }
+    };
+    let delimiter = format.delimiter.unwrap_or_else(|| detect_delimiter(text));
+    if delimiter == b',' && format.decimal == crate::io::logformat::Decimal::Comma {
+        return Err(Error::input(
+            Location::file(name),
+            "decimal commas need a ';' or tab separator, but this log is comma-separated",
+        ));
+    }
+    Ok((scale, delimiter))
+}
+
+/// Check a log's header (`headers`, on line `header_line`) and resolve the spec's columns: the
+/// checks [`parse_table`] documents.
+fn resolve(
+    headers: Vec<String>,
+    header_line: u64,
+    scale: HashMap<String, f64>,
+    delimiter: u8,
+    name: &str,
+    spec: &TableSpec,
+) -> Result<Prepared> {
+    let format = &spec.format;
     if headers.is_empty() || headers.iter().all(|h| h.is_empty()) {
         return Err(Error::input(
             Location::line(name, 1),
@@ -762,16 +817,13 @@ fn prepare<'t>(
         .iter()
         .map(|(c, _)| scale.get(c).copied().unwrap_or(1.0))
         .collect();
-    Ok((
-        Prepared {
-            headers,
-            numeric_idx,
-            text_idx,
-            scales,
-            delimiter,
-        },
-        rdr,
-    ))
+    Ok(Prepared {
+        headers,
+        numeric_idx,
+        text_idx,
+        scales,
+        delimiter,
+    })
 }
 
 /// Contiguous pieces of `body` (which starts at a line start after line `base` of the log), at
@@ -1442,6 +1494,81 @@ mod tests {
                 .collect()
         };
         bits(a) == bits(b) && a.texts == b.texts && a.lines == b.lines
+    }
+
+    #[test]
+    fn a_small_plain_log_reads_as_the_csv_reader_reads_it() {
+        use crate::io::logformat::Decimal;
+        let spec = TableSpec::required(&["q1", "q2"])
+            .optional(&["x"])
+            .text(&["id"]);
+        let with = |f: LogFormat| {
+            let mut s = spec.clone();
+            s.format = f;
+            s
+        };
+        let semi = with(LogFormat {
+            delimiter: Some(b';'),
+            decimal: Decimal::Comma,
+            ..Default::default()
+        });
+        let tab = with(LogFormat {
+            delimiter: Some(b'\t'),
+            ..Default::default()
+        });
+        let read = |text: &str, s: &TableSpec| {
+            let (prep, rdr) = prepare(text, "t.csv", s).unwrap();
+            let ctx = prep.context("t.csv", s);
+            let rows = read_rows(rdr, text.as_bytes(), 0, &ctx).unwrap();
+            finish(rows, prep, "t.csv", s).unwrap()
+        };
+        let same = |a: &Table, b: &Table| {
+            let bits = |t: &Table| -> Vec<(String, Vec<u64>)> {
+                let mut b: Vec<(String, Vec<u64>)> = (t.numeric.iter())
+                    .map(|(c, v)| (c.clone(), v.iter().map(|x| x.to_bits()).collect()))
+                    .collect();
+                b.sort();
+                b
+            };
+            a.headers == b.headers
+                && bits(a) == bits(b)
+                && a.text == b.text
+                && a.lines == b.lines
+                && a.mapped == b.mapped
+                && a.source == b.source
+        };
+        let cases: Vec<(TableSpec, &str)> = vec![
+            (
+                spec.clone(),
+                " id , q1,q2 ,x\u{a0}\na,1.5,-2e3,+4\n\n# c\nb,1,2,3",
+            ),
+            (spec.clone(), "q2,extra,q1\n1,\u{b0},2\n#x\n3,,4\n"),
+            (spec.clone(), "q1,q2\n1,2\n"),
+            (semi, "id;q1;q2;x\na;1,5;-2,25; 3\nb;4;5;6\n"),
+            (tab, "id\tq1\tq2\na\t1\t2\n"),
+        ];
+        for (s, text) in &cases {
+            let plain = parse_plain(text, "t.csv", s)
+                .unwrap_or_else(|| panic!("declined {text:?}"))
+                .unwrap();
+            assert!(same(&plain, &read(text, s)), "{text:?}");
+        }
+        // Declined (read as before, with its table or its message): a header after a comment
+        // or a blank line, with an empty name, a byte-order mark, a duplicate, a missing
+        // column, and rows the plain reader declines.
+        for text in [
+            "# head\nid,q1,q2\n1,2,3\n",
+            "\nq1,q2\n1,2\n",
+            "q1,,q2\n1,2,3\n",
+            "\u{feff}q1,q2\n1,2\n",
+            "q1,q1,q2\n1,2,3\n",
+            "q1,x\n1,2\n",
+            "q1,q2\n1,abc\n",
+            "q1,q2",
+            "q1,\"q2\"\n1,2\n",
+        ] {
+            assert!(parse_plain(text, "t.csv", &spec).is_none(), "{text:?}");
+        }
     }
 
     #[test]
