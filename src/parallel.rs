@@ -31,7 +31,10 @@ pub const CHUNK_BLOCKS: usize = 2048;
 /// results in chunk order. The chunks do not depend on the number of cores, so sums of the
 /// results taken in order are the same bytes on every machine.
 pub fn map_chunks<T: Send>(blocks: usize, f: impl Fn(Range<usize>) -> T + Sync) -> Vec<T> {
-    map_chunks_on(threads(), blocks, f)
+    // One chunk runs here: the thread count (a read of the process's cgroup limits) is not
+    // needed, which a small identify notices.
+    let workers = if blocks <= CHUNK_BLOCKS { 1 } else { threads() };
+    map_chunks_on(workers, blocks, f)
 }
 
 /// [`map_chunks`] on at most `workers` threads.

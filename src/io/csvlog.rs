@@ -1007,9 +1007,11 @@ impl Rows {
 /// meaning between rows (`--decimal auto` with a `;` or tab separator remembers the first mark
 /// it sees, so it is read in order).
 fn parallel_body(text: &str, rdr: &csv::Reader<&[u8]>, ctx: &RowContext) -> Option<(usize, usize)> {
+    if text.len() < PARALLEL_BYTES {
+        return None;
+    }
     let threads = crate::parallel::threads();
     if threads <= 1
-        || text.len() < PARALLEL_BYTES
         || (ctx.decimal == crate::io::logformat::Decimal::Auto && ctx.delimiter != b',')
         || text.as_bytes().contains(&b'"')
     {

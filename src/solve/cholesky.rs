@@ -68,7 +68,7 @@ fn update_panel(s: &mut [f64], n: usize, j0: usize, j1: usize) {
     let (done, rest) = s.split_at_mut(j0 * n);
     let cols = &mut rest[..(j1 - j0) * n];
     let mid = j0 + (n - j0) / 2;
-    if crate::parallel::threads() >= 2 && j0 >= SPLIT && n - mid >= SPLIT {
+    if j0 >= SPLIT && n - mid >= SPLIT && crate::parallel::threads() >= 2 {
         let (mut top, mut bottom): (Vec<&mut [f64]>, Vec<&mut [f64]>) = cols
             .chunks_mut(n)
             .map(|c| {

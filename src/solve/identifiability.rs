@@ -182,7 +182,7 @@ fn orthogonalise(
     priority: &[usize],
     tolerance: f64,
 ) -> Vec<(usize, Step)> {
-    if crate::parallel::threads() >= 2 && priority.len() >= LOOKAHEAD {
+    if priority.len() >= LOOKAHEAD && crate::parallel::threads() >= 2 {
         orthogonalise_ahead(jac, norms, priority, tolerance)
     } else {
         orthogonalise_on_one(jac, norms, priority, tolerance)
