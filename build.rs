@@ -70,16 +70,23 @@ const STATIC_LIBS: [(&str, &str); 7] = [
 /// std code are the same as in the dynamic binary; glibc selects the same CPU-specific functions
 /// (its IFUNCs) in both, so the numbers are the same bytes.
 ///
-/// Skipped (the dynamic binary, as before) when cross-compiling, off Linux glibc, when an
-/// archive or glibc's static-PIE start file is missing (e.g. no static glibc installed), or
-/// with `KINCAL_DYNAMIC=1` in the environment.
+/// Skipped (the dynamic binary, as before) when cross-compiling, off Linux glibc, with a linker
+/// of the user's choice (`target.*.linker`, `-C linker`), when an archive or glibc's static-PIE
+/// start file is missing (e.g. no static glibc installed), when the C compiler fails to link a
+/// static PIE of an empty program, or with `KINCAL_DYNAMIC=1` in the environment. The start file
+/// and the archives are watched: installing or removing static glibc runs the probe again.
 fn static_binary() {
     println!("cargo:rerun-if-env-changed=KINCAL_DYNAMIC");
     println!("cargo:rerun-if-env-changed=CC");
     let var = |k: &str| std::env::var(k).unwrap_or_default();
+    let chosen_linker = std::env::var_os("RUSTC_LINKER").is_some()
+        || var("CARGO_ENCODED_RUSTFLAGS")
+            .split('\u{1f}')
+            .any(|f| f.contains("linker="));
     if var("CARGO_CFG_TARGET_OS") != "linux"
         || var("CARGO_CFG_TARGET_ENV") != "gnu"
         || var("TARGET") != var("HOST")
+        || chosen_linker
         || std::env::var_os("KINCAL_DYNAMIC").is_some_and(|v| !v.is_empty() && v != "0")
     {
         return;
@@ -94,20 +101,28 @@ fn static_binary() {
         let p = PathBuf::from(String::from_utf8(out.stdout).ok()?.trim());
         (out.status.success() && p.is_absolute() && p.is_file()).then_some(p)
     };
-    if find("rcrt1.o").is_none() {
+    let Some(start) = find("rcrt1.o") else {
         return;
-    }
+    };
+    println!("cargo:rerun-if-changed={}", start.display());
     let mut archives = Vec::new();
     for (name, archive) in STATIC_LIBS {
         match find(archive) {
-            Some(p) => archives.push((name, p)),
+            Some(p) => {
+                println!("cargo:rerun-if-changed={}", p.display());
+                archives.push((name, p));
+            }
             None => return,
         }
     }
     let Some(out) = std::env::var_os("OUT_DIR") else {
         return;
     };
-    let dir = Path::new(&out).join("static-libs");
+    let out = Path::new(&out);
+    if !links_static_pie(&cc, out) {
+        return;
+    }
+    let dir = out.join("static-libs");
     if link_archives(&dir, &archives).is_err() {
         return;
     }
@@ -118,6 +133,26 @@ fn static_binary() {
     for lib in ["-lgcc_eh", "-lgcc", "-lc"] {
         println!("cargo:rustc-link-arg-bins={lib}");
     }
+}
+
+/// Whether `cc` links an empty C program as a static PIE (in `out`): the files being there does
+/// not show that the compiler and linker can (GCC before 8 cannot).
+fn links_static_pie(cc: &str, out: &Path) -> bool {
+    let src = out.join("static-pie-probe.c");
+    let bin = out.join("static-pie-probe");
+    if std::fs::write(&src, "int main(void) { return 0; }\n").is_err() {
+        return false;
+    }
+    let ok = Command::new(cc)
+        .arg("-static-pie")
+        .arg("-o")
+        .arg(&bin)
+        .arg(&src)
+        .output()
+        .is_ok_and(|o| o.status.success());
+    let _ = std::fs::remove_file(&src);
+    let _ = std::fs::remove_file(&bin);
+    ok
 }
 
 /// Make `dir` hold `lib<name>.a` linked to each archive.

@@ -661,8 +661,9 @@ fn parse_plain(text: &str, name: &str, spec: &TableSpec) -> Option<Result<Table>
         return None;
     }
     let (line, body) = text.split_once('\n')?;
-    if line.trim().is_empty() || line.trim_start().starts_with('#') || line.starts_with('\u{feff}')
-    {
+    // A byte-order mark anywhere in the header: the csv path strips one from the start of every
+    // name after trimming (`,\u{feff}x` names `x` there), so such a header is left to it.
+    if line.trim().is_empty() || line.trim_start().starts_with('#') || line.contains('\u{feff}') {
         return None;
     }
     let (scale, delimiter) = settings(text, name, spec).ok()?;
@@ -1563,6 +1564,7 @@ mod tests {
             "\nq1,q2\n1,2\n",
             "q1,,q2\n1,2,3\n",
             "\u{feff}q1,q2\n1,2\n",
+            "q1,q2, \u{feff}x\n1,2,3\n",
             "q1,q1,q2\n1,2,3\n",
             "q1,x\n1,2\n",
             "q1,q2\n1,abc\n",

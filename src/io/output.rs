@@ -15,7 +15,7 @@
 use crate::error::{Error, Location, Result};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicI32, AtomicUsize, Ordering};
 use std::sync::{Mutex, MutexGuard, Once};
 
 /// Where an output goes.
@@ -126,6 +126,19 @@ pub fn signal_status(sig: i32) -> i32 {
     128 + sig
 }
 
+/// The signal (SIGINT or SIGTERM) that arrived, 0 before one does: set by the clean-up thread
+/// before it waits for the registry's lock, so that a commit holding the lock (its syncs can
+/// take seconds on a slow disk) renames nothing once the run has been interrupted.
+static INTERRUPTED: AtomicI32 = AtomicI32::new(0);
+
+/// Remove every live temporary of `reg` and exit with [`signal_status`] of `sig`.
+fn exit_interrupted(reg: &Registry, sig: i32) -> ! {
+    for p in &reg.live {
+        let _ = std::fs::remove_file(p);
+    }
+    std::process::exit(signal_status(sig))
+}
+
 /// On SIGINT or SIGTERM remove every live temporary and exit with [`signal_status`]. Installed
 /// once, by the first [`Staging::begin`].
 fn install_signal_cleanup() {
@@ -139,13 +152,11 @@ fn install_signal_cleanup() {
             .name("kincal-signals".into())
             .spawn(move || {
                 if let Some(sig) = signals.forever().next() {
+                    INTERRUPTED.store(sig, Ordering::SeqCst);
                     // Holding the lock until exit: no temporary can be created or renamed after
-                    // the clean-up, and a commit under way finishes first.
-                    let reg = registry();
-                    for p in &reg.live {
-                        let _ = std::fs::remove_file(p);
-                    }
-                    std::process::exit(signal_status(sig));
+                    // the clean-up. A commit under way sees INTERRUPTED after its syncs and
+                    // exits the same way without renaming (commit_staged).
+                    exit_interrupted(&registry(), sig);
                 }
             });
     });
@@ -234,8 +245,9 @@ pub fn commit_staged() -> Result<()> {
             }
         }
     }
-    // The lock is held while waiting: a SIGINT meanwhile removes the temporaries only after
-    // the syncs (bounded) finish, and then nothing is renamed.
+    // The lock is held while waiting, so the signal thread waits too; a SIGINT or SIGTERM
+    // meanwhile is seen here, after the syncs, and nothing is written or renamed: every
+    // temporary is removed and the process exits as the signal thread would.
     for (name, s) in &mut staged {
         if let Staged::Rename { sync, .. } = s {
             let r = std::mem::replace(sync, Syncing::Done(Ok(()))).wait();
@@ -246,6 +258,10 @@ pub fn commit_staged() -> Result<()> {
                 });
             }
         }
+    }
+    let sig = INTERRUPTED.load(Ordering::SeqCst);
+    if sig != 0 {
+        exit_interrupted(&reg, sig);
     }
     for (name, s) in &staged {
         if failure.is_some() {

@@ -163,8 +163,10 @@ fn check(name: &str, xs: &[f64]) {
         2 * xs.len(),
         st.most
     );
+    // The measured worst is 0.78 ulp (fdlibm's kernels, the three-part reduction): a bound of
+    // 0.8 catches a regression that 1 ulp would let through.
     assert!(
-        st.worst <= 1.0,
+        st.worst <= 0.8,
         "{name}: {:.3} ulp at {:e}",
         st.worst,
         st.worst_at
@@ -174,7 +176,14 @@ fn check(name: &str, xs: &[f64]) {
         "{name}: s^2 + c^2 off by {} ulp",
         st.pythagoras
     );
-    assert!(st.most <= 1, "{name}: {} ulp from glibc", st.most);
+    // Two results each within 1 ulp of the exact value are at most 2 ulp apart; glibc's are
+    // within about 0.55 ulp, so against glibc the bound is 1 (other C libraries: 2).
+    let apart = if cfg!(target_env = "gnu") { 1 } else { 2 };
+    assert!(
+        st.most <= apart,
+        "{name}: {} ulp from the C library",
+        st.most
+    );
 }
 
 fn uniform(n: usize, lo: f64, hi: f64, seed: u64) -> Vec<f64> {
