@@ -203,7 +203,9 @@ impl Identified {
 fn model_points(chain: &Chain, data: &Measurements) -> Vec<Vector3<f64>> {
     map_chunks(data.len(), |r| {
         let mut c = Compiled::new(chain, &[]);
-        r.map(|i| c.fk(data.joints(i)).p).collect::<Vec<_>>()
+        let mut p = Vec::with_capacity(r.len());
+        c.fk_each(r.map(|i| data.joints(i)), |f| p.push(f.p));
+        p
     })
     .into_iter()
     .flatten()
@@ -220,15 +222,22 @@ fn error_sums_of(kin: &Kinematics, data: &Measurements) -> (f64, f64) {
     map_chunks(data.len(), |r| {
         let (mut sp, mut sr) = (0.0, 0.0);
         // The chain alone compiled once per chunk (the same numbers as `kin.fk`).
-        let mut compiled = kin.model.is_none().then(|| Compiled::new(&kin.chain, &[]));
-        for i in r {
-            let f = match &mut compiled {
-                Some(c) => c.fk(data.joints(i)),
-                None => kin.fk_with(data.joints(i), data.payload(i)),
-            };
-            let (p, r) = data.squared_errors(i, &f);
-            sp += p;
-            sr += r;
+        // Four rows a walk ([`Compiled::fk_each`]), summed in row order as before.
+        if kin.model.is_none() {
+            let mut i = r.start;
+            Compiled::new(&kin.chain, &[]).fk_each(r.map(|k| data.joints(k)), |f| {
+                let (p, r) = data.squared_errors(i, &f);
+                sp += p;
+                sr += r;
+                i += 1;
+            });
+        } else {
+            for i in r {
+                let f = kin.fk_with(data.joints(i), data.payload(i));
+                let (p, r) = data.squared_errors(i, &f);
+                sp += p;
+                sr += r;
+            }
         }
         (sp, sr)
     })

@@ -210,6 +210,28 @@ impl Compiled {
         f
     }
 
+    /// [`Compiled::fk`] at each joint vector of `joints`, in order, handed to `each`: four a walk
+    /// ([`Compiled::fk4`]) and the last one to three one by one, so the same frames, bit for bit.
+    pub fn fk_each<'q>(
+        &mut self,
+        joints: impl IntoIterator<Item = &'q [f64]>,
+        mut each: impl FnMut(Frame),
+    ) {
+        let mut it = joints.into_iter().fuse();
+        while let Some(a) = it.next() {
+            match (it.next(), it.next(), it.next()) {
+                (Some(b), Some(c), Some(d)) => {
+                    self.fk4([a, b, c, d]).into_iter().for_each(&mut each)
+                }
+                (b, c, _) => {
+                    for q in [Some(a), b, c].into_iter().flatten() {
+                        each(self.fk(q));
+                    }
+                }
+            }
+        }
+    }
+
     /// [`Compiled::fk`] of four points at once, `q[l]` giving frame `l`: the same numbers (the
     /// same operations, each on four lanes; AVX2 where the processor has it).
     pub fn fk4(&mut self, q: [&[f64]; 4]) -> [Frame; 4] {

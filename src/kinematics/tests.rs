@@ -128,6 +128,18 @@ proptest! {
                 prop_assert_eq!(tb(&tw4[l][k]), tb(&b[k]), "lane {}, element {}", l, which[k]);
             }
         }
+        // Any number of points four a walk: each one's frame, in order, to the bit.
+        let mut fk = Compiled::new(&chain, &[]);
+        for m in 0..10 {
+            let many: Vec<Vec<f64>> = (0..m)
+                .map(|l| q.iter().map(|v| v * (1.0 - 0.07 * l as f64) + 0.1 * l as f64).collect())
+                .collect();
+            let mut got = Vec::new();
+            fk.fk_each(many.iter().map(|v| v.as_slice()), |f| got.push(bits(&f)));
+            let mut one = Compiled::new(&chain, &[]);
+            let want: Vec<Vec<u64>> = many.iter().map(|v| bits(&one.fk(v))).collect();
+            prop_assert_eq!(got, want, "{} points", m);
+        }
     }
 
     #[test]

@@ -196,7 +196,8 @@ fn misfit(
 ) -> Option<(f64, f64)> {
     // Chain::fk's numbers from the compiled chain (see implausible_result).
     let mut fk = crate::kinematics::Compiled::new(chain, &[]);
-    let frames: Vec<_> = joints.iter().map(|q| fk.fk(q)).collect();
+    let mut frames = Vec::with_capacity(joints.len());
+    fk.fk_each(joints.iter().map(|q| q.as_slice()), |f| frames.push(f));
     let model: Vec<Vector3<f64>> = frames.iter().map(|f| f.p).collect();
     let t = if fixed {
         crate::kinematics::Frame::identity()
@@ -458,7 +459,8 @@ pub fn implausible_result(
     // taken once instead of at every row.
     let tool_spread = |c: &Chain| {
         let mut fk = crate::kinematics::Compiled::new(c, &[]);
-        let p: Vec<Vector3<f64>> = idx.iter().map(|&i| fk.fk(joints[i]).p).collect();
+        let mut p: Vec<Vector3<f64>> = Vec::with_capacity(idx.len());
+        fk.fk_each(idx.iter().map(|&i| joints[i]), |f| p.push(f.p));
         spread(&p)
     };
     let (s0, s1) = (tool_spread(start), tool_spread(calibrated));
