@@ -195,17 +195,7 @@ impl Compiled {
         let f = self.walk(q, true);
         let tip = f.p;
         for ((o, &(axis, origin)), &rot) in out.iter_mut().zip(&self.marks).zip(&self.rotation) {
-            *o = if rot {
-                Twist {
-                    lin: axis.cross(&(tip - origin)),
-                    ang: axis,
-                }
-            } else {
-                Twist {
-                    lin: axis,
-                    ang: Vector3::zeros(),
-                }
-            };
+            *o = Twist::of_element(rot, axis, origin, tip);
         }
         f
     }
@@ -254,18 +244,8 @@ impl Compiled {
             let tip = frames[l].p;
             for ((o, m), &rot) in out.iter_mut().zip(&self.marks4).zip(&self.rotation) {
                 let axis = Vector3::new(m[0][l], m[1][l], m[2][l]);
-                *o = if rot {
-                    let origin = Vector3::new(m[3][l], m[4][l], m[5][l]);
-                    Twist {
-                        lin: axis.cross(&(tip - origin)),
-                        ang: axis,
-                    }
-                } else {
-                    Twist {
-                        lin: axis,
-                        ang: Vector3::zeros(),
-                    }
-                };
+                let origin = Vector3::new(m[3][l], m[4][l], m[5][l]);
+                *o = Twist::of_element(rot, axis, origin, tip);
             }
         }
         frames

@@ -102,6 +102,32 @@ pub struct Twist {
     pub ang: Vector3<f64>,
 }
 
+impl Twist {
+    /// The derivative of the tool pose at tool point `tip` with respect to the value of an
+    /// element acting along or about `axis` from `origin` (world frame): a rotation moves the
+    /// tool point by `axis x (tip - origin)` and turns the tool by `axis`; a translation moves it
+    /// by `axis`.
+    #[inline(always)]
+    pub fn of_element(
+        rotation: bool,
+        axis: Vector3<f64>,
+        origin: Vector3<f64>,
+        tip: Vector3<f64>,
+    ) -> Twist {
+        if rotation {
+            Twist {
+                lin: axis.cross(&(tip - origin)),
+                ang: axis,
+            }
+        } else {
+            Twist {
+                lin: axis,
+                ang: Vector3::zeros(),
+            }
+        }
+    }
+}
+
 impl Chain {
     /// Build a chain and index its joint elements. Panics in debug builds if a joint is missing.
     pub fn new(elements: Vec<Element>) -> Self {
@@ -176,17 +202,7 @@ impl Chain {
             let tip = f.p;
             for (o, &k) in out.iter_mut().zip(which) {
                 let (axis, origin) = axes[k];
-                *o = if self.elements[k].op.is_rotation() {
-                    Twist {
-                        lin: axis.cross(&(tip - origin)),
-                        ang: axis,
-                    }
-                } else {
-                    Twist {
-                        lin: axis,
-                        ang: Vector3::zeros(),
-                    }
-                };
+                *o = Twist::of_element(self.elements[k].op.is_rotation(), axis, origin, tip);
             }
             f
         })

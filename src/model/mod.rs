@@ -894,17 +894,7 @@ fn tilted_fk_jacobian(
     let tip = f.p;
     for (o, &k) in out.iter_mut().zip(which) {
         let (axis, origin, rot) = axes[k];
-        *o = if rot {
-            Twist {
-                lin: axis.cross(&(tip - origin)),
-                ang: axis,
-            }
-        } else {
-            Twist {
-                lin: axis,
-                ang: Vector3::zeros(),
-            }
-        };
+        *o = Twist::of_element(rot, axis, origin, tip);
     }
     for (o, (axis, origin)) in tilt_out.iter_mut().zip(tilt_axes) {
         *o = Twist {
