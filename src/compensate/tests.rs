@@ -142,25 +142,26 @@ fn joint_compensation_brings_the_true_robot_to_the_target() {
     }
 }
 
+/// Point `i` of `n` on a smooth six-joint path through the IRB2000's workspace (rad).
+fn smooth_path(i: usize, n: usize) -> [f64; 6] {
+    let t = i as f64 / (n - 1) as f64;
+    [
+        -0.8 + 1.6 * t,
+        0.2 + 0.3 * (3.0 * t).sin(),
+        -0.3 + 0.4 * t,
+        0.5 * (2.0 * t).cos(),
+        0.6 + 0.2 * t,
+        -1.0 + 2.0 * t,
+    ]
+}
+
 #[test]
 fn rows_without_joints_keep_the_configuration_along_a_path() {
     let nominal = load("irb2000");
     let truth = with_errors(&nominal, 12);
     let tc = truth.chain();
     // A smooth joint path; its true poses are the targets, given without joints.
-    let path: Vec<Vec<f64>> = (0..200)
-        .map(|i| {
-            let t = i as f64 / 199.0;
-            vec![
-                -0.8 + 1.6 * t,
-                0.2 + 0.3 * (3.0 * t).sin(),
-                -0.3 + 0.4 * t,
-                0.5 * (2.0 * t).cos(),
-                0.6 + 0.2 * t,
-                -1.0 + 2.0 * t,
-            ]
-        })
-        .collect();
+    let path: Vec<Vec<f64>> = (0..200).map(|i| smooth_path(i, 200).to_vec()).collect();
     let mut comp = Compensator::new(&truth, &nominal, Method::Joint, Some(path[0].clone()));
     for q in &path {
         let o = comp.compensate(Goal::Pose {
@@ -216,18 +217,7 @@ fn exact_pose_redefinition_straight_from_the_start_keeps_the_long_way_answer() {
     // A smooth path without joints: every row but the first is solved straight from the row
     // before, and its joints are the joint compensation's to the bit (the same solve).
     let path: Vec<(Frame, Option<Vec<f64>>)> = (0..200)
-        .map(|i| {
-            let t = i as f64 / 199.0;
-            let q = [
-                -0.8 + 1.6 * t,
-                0.2 + 0.3 * (3.0 * t).sin(),
-                -0.3 + 0.4 * t,
-                0.5 * (2.0 * t).cos(),
-                0.6 + 0.2 * t,
-                -1.0 + 2.0 * t,
-            ];
-            (tc.fk(&q), None)
-        })
+        .map(|i| (tc.fk(&smooth_path(i, 200)), None))
         .collect();
     let exact = exact_both_ways(&truth, &nominal, &path);
     let mut joint = Compensator::new(&truth, &nominal, Method::Joint, None);
